@@ -328,7 +328,7 @@ def random_mission(draw: st.DrawFn) -> MissionSpec:
 
 @given(random_mission())
 @settings(
-    max_examples=12,
+    max_examples=30,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
@@ -341,8 +341,11 @@ def test_random_joins_never_break_separation_or_the_envelope(spec):
     plan = plan_problem(prob, distributed=False)
     assert _violations(plan) == 0
     assert _min_distance(plan) >= 100.0
+    # liveness: every vehicle reaches its slot within the mission, then the phase error is zero
     joined = _joined_checks(plan)
-    assert joined == plan.extras["planning"]["vehicles_joined"]
+    assert joined == len(plan.vehicles) == plan.extras["planning"]["vehicles_joined"]
+    err = slot_phase_error(plan)
+    assert all(abs(float(e[-1])) < 1e-9 for e in err.values())
     ver = verify_plan(plan)
     assert ver.ok
 
