@@ -10,20 +10,32 @@ over the ground; vehicles plan in **airspeed**: air velocity = ground velocity -
 orbit the airspeed, heading and air turn rate vary with the wind (:mod:`planner.orbit`).
 
 Motion model.  Every vehicle's reference is a motion ``z(t)`` in the frame moving with the
-centre (complex ``north + i east``), built from three closed-form pieces: a **transition**
-(speed and course-rate ramps by smootherstep, integrated by 8-point Gauss-Legendre), a
-**holding circle** and the **join blend** from the holding circle onto the slot, which
-interpolates centre, radius, angular rate and phase with a smootherstep (C2 at both ends, so the
-turn rate is continuous).  Air quantities follow exactly from ``z', z''`` and the effective wind
-``w_eff = w - c'`` (the vehicle's own wind at its altitude).
+centre (complex ``north + i east``), built from closed-form pieces: a **transition** (speed and
+course-rate ramps by smootherstep, integrated by 8-point Gauss-Legendre), circles, and
+**blends** between two circles, which interpolate centre, radius, speed and phase with a
+smootherstep (C2 at both ends, so the turn rate is continuous).  Air quantities follow exactly
+from ``z', z''`` and the effective wind ``w_eff = w - c'`` (the vehicle's own wind at its
+altitude).
+
+Joins.  A vehicle starts with a transition into a **holding circle**.  Its join, tried every
+``retry_s`` (with a back-off after failures), is first a **straight-leg join**: keep holding
+until an exit (searched over the next ``EXIT_LAPS`` laps, every sample) from which a
+transition -- course-rate ramp out, straight, roll in -- ends on a **capture circle**
+concentric with the orbits, just outside the vehicle's orbit or just inside it (a band at
+least the separation threshold from every orbit; the capture radius absorbs the sampled exit's
+lateral miss); on it a blend changes the speed (slower outside, faster inside, so the phase to
+the slot drifts either way); the vehicle **dwells** there until the instant ``t0`` at which a
+blend of one of the ``BLEND_S`` durations onto its slot needs no phase correction (solved in
+closed form: ``E(t0) = a + (rate_slot - rate_capture) t0 = 0 mod 2 pi``), then blends onto the
+slot.  Candidates are ordered by arrival on the slot.  When none passes, a direct blend from
+the holding circle onto the slot is tried, and after repeated failures a **transit** (the same
+blend moving the holding circle nearer the orbits, to a place clear of them).
 
 Contracts and the backup law.  Each agent owns a **contract**: its samples from now until a
 terminal motion (its holding circle, or its slot) which it follows forever.  The backup law is
 "follow your contract" (a state feedback of the agent's state, the contract being part of it).
 Contracts are published (the board); an agent may replace its contract by a new one (a join
-attempt, tried from its holding circle over a set of blend durations every ``retry_s`` with a
-back-off after failures; or, after repeated failures, a **transit**: the same blend moving its
-holding circle nearer the orbits, to a place clear of them) only if
+or a transit, above) only if
 
 1. every sample of the new contract up to two samples past its terminal start is admissible for
    its envelope (speed band with stall at the load factor, bank, turn radius, ``|dV/dt|``,
@@ -53,11 +65,18 @@ is exactly zero (phase spacing kept); it converges for every vehicle that starts
 the separation margin); separation is horizontal (altitudes are ignored: conservative); the wind
 is uniform horizontally and known (:class:`planner.wind.WindField`: steady + altitude shear +
 sinusoidal gusts); each vehicle flies at its initial altitude; the orbits are pairwise separated
-(radially by ``d_sep``, slots on one orbit by a chord of ``d_sep``; checked).  Liveness (that every
-vehicle eventually joins) is not guaranteed: a vehicle keeps holding while no join candidate
-passes the checks (the plan reports who joined and when).  Two heuristics help it and never
+(radially by ``d_sep``, slots on one orbit by a chord of ``d_sep``; checked).
+
+**Liveness** (that every vehicle eventually joins) is not proved: a vehicle keeps holding,
+safely, while no join candidate passes the checks (the plan reports who joined and when).
+Measured instead: in 1,500 random 2-5 vehicle missions (the hypothesis strategy of
+``tests/test_circular_formation.py``: starts 1.6-3.2 km out with any heading, one or two
+orbits, calm/steady/gusty wind, fixed or moving centre) every vehicle joined; the mission's
+last join came at 360 s (median), 583 s (95th percentile), 928 s (worst); the ring starts
+of ``benchmarks/bench_circular.py`` join all of N = 3..48.  Two heuristics help and never
 affect safety: vehicles bound for an outer orbit wait while one bound for an inner orbit still
-holds outside their orbit (:meth:`CircularFormationProblem.may_try`), and the transits above.
+holds outside their orbit and is not stuck (:meth:`CircularFormationProblem.may_try`), and the
+transits above.
 
 The engine's vote (:mod:`planner.problem`) is trivial here: the shared state is the virtual
 leaders' clock and the only shared candidate (row 0, the backup) advances it; the coupling

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import subprocess
 import sys
@@ -375,13 +376,19 @@ def test_schema_3d_envelope_fields():
 
 @pytest.mark.parametrize("name", ["spherical_4", "spherical_c172p_4_wind"])
 def test_example_flies_compliant_in_sitl(tmp_path, name):
-    """Closed loop on the JSBSim SITL fleet through the bridge (the wind example with its
-    gusts and shear flown by the simulator), first 20 s of the plan."""
+    """Closed loop on the JSBSim SITL fleet through the bridge over the whole 420 s plan (the
+    wind example with its gusts and shear flown by the simulator): compliant, and the flown
+    formation meets the report's goal (measured 0.73 m and 1.32 m pairwise-distance RMS after
+    the first 30 s)."""
     r = subprocess.run(
         [sys.executable, "-m", "mission", "sim", str(EXAMPLES / f"{name}.yaml"), "--duration",
-         "20", "--out", str(tmp_path), "--quiet"],
-        capture_output=True, text=True, timeout=300,
+         "420", "--out", str(tmp_path), "--quiet"],
+        capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert r.returncode == 0, r.stdout + r.stderr
     assert "verdict: compliant" in r.stdout
-    assert (tmp_path / "flight.tlog").stat().st_size > 10_000
+    assert (tmp_path / "flight.tlog").stat().st_size > 100_000
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert rep["compliant"] and rep["flight"]["t_end_s"] >= 419.0
+    fm = rep["formation"]
+    assert fm["goal_met"] and fm["settled_rms_m"] < 3.0
