@@ -42,6 +42,7 @@ mission:
   type: spherical_formation
   dt_s: 0.1
   duration_max_s: 420
+  min_separation_m: 100
   sphere: {north_m: 0.0, east_m: 0.0, up_m: 1200.0, radius_m: 1200.0}
   leader: {phase_deg: 0.0, rate_dps: 2.1}
   orbits:

@@ -408,6 +408,7 @@ class SphericalFormation(_Timed):
     communication: Communication
     controller: Literal["delay_aware", "delay_free"] = "delay_aware"
     gains: SphereGains = Field(default_factory=SphereGains)
+    min_separation_m: Annotated[float, Field(ge=0)] = 0.0
 
 
 class CircularOrbit(_Model):

@@ -92,7 +92,7 @@ from numpy.typing import ArrayLike, NDArray
 from planner.envelope import Envelope
 from planner.frames import wrap_pi
 from planner.loiter import safe_loiter_plan, tangent_loiter_centre
-from planner.plan import Plan, Track, VehiclePlan
+from planner.plan import Plan, Track, VehiclePlan, closest_approach
 from planner.problem import InfeasibleStartError, InProcessTransport, run, run_centralised
 from planner.spec import MissionSpec
 from planner.tracking import Setpoint, project_setpoint
@@ -960,23 +960,6 @@ def run_closed_loop(
     return ClosedLoopLog(t, v, w, pn, pe, up, hd, list(ctl.graph_log))
 
 
-def min_separation(log: ClosedLoopLog) -> tuple[float, int, int, float]:
-    """Smallest 3-D distance between any two vehicles over the run: (m, i, j, t_s)."""
-    n = log.north.shape[1]
-    best = (math.inf, -1, -1, 0.0)
-    for i in range(n):
-        for j in range(i + 1, n):
-            d = np.sqrt(
-                (log.north[:, i] - log.north[:, j]) ** 2
-                + (log.east[:, i] - log.east[:, j]) ** 2
-                + (log.up[:, i] - log.up[:, j]) ** 2
-            )
-            k = int(np.argmin(d))
-            if d[k] < best[0]:
-                best = (float(d[k]), i, j, float(log.t[k]))
-    return best
-
-
 def _task_graphs(spec: MissionSpec, ids: list[str]) -> tuple[BoolArray, BoolArray]:
     """Explicit graphs from the mission (``visibility``/``communication``), or all-true."""
     task = spec.task
@@ -1076,7 +1059,8 @@ def plan_leader_follower(spec: MissionSpec, distributed: bool = True) -> Plan:
     duration = float(vl.t_s[-1])
     log = run_closed_loop(ctl, initial, setup.dt, duration, losses)
     t_cl = time.process_time() - t1
-    sep = min_separation(log)
+    ap = closest_approach(log.t, log.north, log.east, log.up)
+    sep = (ap.distance_m, *ap.between, ap.t_s)
     need = float(task.get("min_separation_m", 0.0))
     if sep[0] < need:
         raise InfeasibleStartError(

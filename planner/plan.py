@@ -146,3 +146,53 @@ def inadmissible_samples(plan: Plan) -> int:
         a = admissibility(v.envelope, tr.t_s, tr.airspeed_mps, tr.turn_rate_rps)
         bad += int(np.count_nonzero(~a.ok))
     return bad
+
+
+@dataclass(frozen=True)
+class Approach:
+    """The closest approach of any two vehicles sampled on one time grid.
+
+    Attributes:
+        distance_m: smallest 3-D distance at a sample, m (inf with fewer than two vehicles).
+        between: indices of the two vehicles, ``(-1, -1)`` with fewer than two.
+        t_s: time of that sample, s.
+        lower_bound_m: a bound below the distance between samples too: the relative position
+            moves along a chord between samples, so each interval stays above
+            ``min(d_k, d_k+1) - |chord| / 2``, m.
+        bound_between: the two vehicles whose interval sets ``lower_bound_m``.
+    """
+
+    distance_m: float
+    between: tuple[int, int]
+    t_s: float
+    lower_bound_m: float
+    bound_between: tuple[int, int]
+
+
+def closest_approach(
+    t_s: NDArray[np.float64],
+    north_m: NDArray[np.float64],
+    east_m: NDArray[np.float64],
+    up_m: NDArray[np.float64],
+) -> Approach:
+    """Closest approach over ``(K, N)`` position arrays (K samples at ``t_s``, N vehicles), m;
+    vectorised over the samples and the partners of each vehicle."""
+    p = np.stack([north_m, east_m, up_m], axis=-1)
+    n = p.shape[1]
+    dist, pair, t_at = np.inf, (-1, -1), 0.0
+    lb, lb_pair = np.inf, (-1, -1)
+    for i in range(n - 1):
+        rel = p[:, i + 1 :, :] - p[:, i : i + 1, :]  # (K, N-i-1, 3)
+        d = np.linalg.norm(rel, axis=-1)
+        k, j = np.unravel_index(int(np.argmin(d)), d.shape)
+        if d[k, j] < dist:
+            dist, pair, t_at = float(d[k, j]), (i, i + 1 + int(j)), float(t_s[k])
+        if d.shape[0] > 1:
+            chord = np.linalg.norm(np.diff(rel, axis=0), axis=-1)
+            low = np.minimum(d[:-1], d[1:]) - 0.5 * chord
+        else:
+            low = d
+        m = int(np.argmin(low))
+        if low.flat[m] < lb:
+            lb, lb_pair = float(low.flat[m]), (i, i + 1 + m % low.shape[1])
+    return Approach(dist, pair, t_at, lb, lb_pair)

@@ -74,7 +74,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.envelope import Envelope
-from planner.plan import Plan, Track, VehiclePlan
+from planner.plan import Plan, Track, VehiclePlan, closest_approach
 from planner.problem import Agent, AgentReply, InfeasibleStartError, Problem, RunResult
 from planner.spec import MissionSpec, VehicleSpec
 from planner.wind import WindField
@@ -288,6 +288,8 @@ class SphereSetup:
         wind: the wind field.
         dt: sample period, s.
         duration: planned time, s.
+        min_separation: smallest 3-D distance the plan must keep between any two vehicles,
+            between samples too (0: not checked), m.
     """
 
     name: str
@@ -306,6 +308,7 @@ class SphereSetup:
     wind: WindField
     dt: float
     duration: float
+    min_separation: float = 0.0
 
     @property
     def orbit_radius(self) -> FloatArray:
@@ -818,6 +821,21 @@ class SphericalFormationProblem(Problem[LeaderState]):
         ids = [v.id for v in s.vehicles]
         name = [LEADER, *ids]
         met = formation_metrics(s, agents)
+        tr = [v.track for v in vplans]
+        ap = closest_approach(
+            tr[0].t_s,
+            np.stack([x.north_m for x in tr], 1),
+            np.stack([x.east_m for x in tr], 1),
+            np.stack([x.up_m for x in tr], 1),
+        )
+        if ap.lower_bound_m < s.min_separation:
+            a, b = ap.bound_between
+            raise InfeasibleStartError(
+                f"vehicles {ids[a]!r} and {ids[b]!r} come within {ap.lower_bound_m:.1f} m of "
+                f"each other (min_separation_m {s.min_separation:g}; closest sampled pair "
+                f"{ids[ap.between[0]]!r}/{ids[ap.between[1]]!r}: {ap.distance_m:.1f} m at "
+                f"t = {ap.t_s:.1f} s): space the orbits further apart in altitude or phase"
+            )
         climb = {a.vehicle.id: a.array()[:, 7].tolist() for a in agents}
         extras: dict[str, Any] = {
             "spherical": {
@@ -842,6 +860,13 @@ class SphericalFormationProblem(Problem[LeaderState]):
                     "max_age_s": self.network.max_age_steps * s.dt,
                 },
                 "controller": s.controller,
+                "min_separation": {
+                    "distance_m": ap.distance_m,
+                    "between": [ids[k] for k in ap.between] if ap.between[0] >= 0 else [],
+                    "t_s": ap.t_s,
+                    "lower_bound_m": ap.lower_bound_m,
+                    "required_m": s.min_separation,
+                },
                 "climb_rate_mps": climb,
                 "option_counts": {
                     a.vehicle.id: dict(
@@ -963,6 +988,7 @@ def setup_from_spec(spec: MissionSpec, controller: str | None = None) -> SphereS
         wind=WindField.from_spec(spec.wind),
         dt=float(t["dt_s"]),
         duration=float(t["duration_max_s"]),
+        min_separation=float(t.get("min_separation_m", 0.0)),
     )
 
 

@@ -160,7 +160,29 @@ def test_example_plans_verifies_and_converges(tmp_path, name):
     assert summ["altitude_error_m"]["final"] < 0.1  # on the sphere's circles
     assert summ["orbit_error_m"]["final"] < 5.0
     assert sph["delay"]["max_age_s"] >= 0.9  # delays up to 1 s were in force
+    sep = sph["min_separation"]
+    assert sep["required_m"] == spec.task["min_separation_m"] > 0
+    assert sep["lower_bound_m"] >= sep["required_m"]
     assert png.stat().st_size > 10_000
+
+
+def test_plan_closer_than_min_separation_is_refused(tmp_path):
+    """spherical_4 keeps 115.6 m (v3/v4 at 38 s); asking for 120 m is refused at planning:
+    exit 2, one line naming the pair, nothing written."""
+    text = (EXAMPLES / "spherical_4.yaml").read_text()
+    assert "  min_separation_m: 50\n" in text
+    mission = tmp_path / "tight.yaml"
+    mission.write_text(text.replace("  min_separation_m: 50\n", "  min_separation_m: 120\n"))
+    out = tmp_path / "plan.json"
+    r = subprocess.run(
+        [sys.executable, "-m", "mission", "plan", str(mission), "-o", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stdout + r.stderr
+    err = r.stderr.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "'v3' and 'v4'" in err and "min_separation_m 120" in err
+    assert not out.exists()
 
 
 def test_verify_needs_the_time_varying_wind(tmp_path):
