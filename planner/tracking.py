@@ -100,8 +100,9 @@ class Setpoint:
         airspeed_mps: commanded true airspeed, m/s.
         turn_rate_rps: commanded turn rate, rad/s (positive = right).
         up_m: commanded altitude in the local frame, m.
-        along_error_m: reference minus measured, along the reference heading, m.
-        cross_error_m: measured minus reference, to the right of the reference heading, m.
+        along_error_m: reference minus measured, along the reference's ground course, m.
+        cross_error_m: measured minus reference, to the right of the reference's ground
+            course, m.
     """
 
     t_s: float
@@ -143,6 +144,22 @@ def reference_at(track: Track, t_s: float) -> tuple[float, float, float, float, 
     )
 
 
+def reference_crab(track: Track, t_s: float) -> float:
+    """Ground course minus air heading of ``track`` near ``t_s`` (the wind correction angle the
+    plan flies), rad: the direction of the interval's chord minus its mid heading (0 for a
+    stationary interval).  Plans carry the air heading; the tracker steers the ground course."""
+    t = track.t_s
+    i = int(np.clip(np.searchsorted(t, t_s, side="right") - 1, 0, len(t) - 2))
+    j = i + 1
+    dn = float(track.north_m[j] - track.north_m[i])
+    de = float(track.east_m[j] - track.east_m[i])
+    if math.hypot(dn, de) < 1e-9:
+        return 0.0
+    h0 = float(track.heading_rad[i])
+    mid = h0 + 0.5 * float(wrap_pi(track.heading_rad[j] - h0))
+    return float(wrap_pi(math.atan2(de, dn) - mid))
+
+
 class Tracker:
     """Per-vehicle reference tracker producing envelope-feasible setpoints.
 
@@ -173,8 +190,11 @@ class Tracker:
         g = self.gains
         t = m.t_s if t_cmd_s is None else t_cmd_s
         n_ref, e_ref, up_ref, h_ref, v_ref, w_ref = reference_at(self.track, m.t_s)
+        # errors and steering along the reference's ground course (its heading is through the
+        # air: in wind, steering the measured course onto the heading would fly off the path)
+        chi_ref = h_ref + reference_crab(self.track, m.t_s)
         dn, de = n_ref - m.north_m, e_ref - m.east_m
-        ch, sh = math.cos(h_ref), math.sin(h_ref)
+        ch, sh = math.cos(chi_ref), math.sin(chi_ref)
         along = dn * ch + de * sh  # > 0: the reference is ahead of us
         cross = -(-dn * sh + de * ch)  # > 0: we are right of the reference line
 
@@ -191,7 +211,7 @@ class Tracker:
         )
         # Intercept: steer towards a course that closes the cross-track error smoothly.
         intercept = -g.max_cross_angle_rad * math.tanh(cross / g.cross_track_distance_m)
-        course_err = float(wrap_pi(h_ref + intercept - m.course_rad))
+        course_err = float(wrap_pi(chi_ref + intercept - m.course_rad))
         w_cmd = w_ref + g.k_heading_per_s * course_err
         w_cap = max(g.limit_fraction * float(self.env.turn_rate_max(v_cmd)), abs(w_ref))
         w_cmd = float(np.clip(w_cmd, -w_cap, w_cap))

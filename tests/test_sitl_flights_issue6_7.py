@@ -118,13 +118,13 @@ def test_circular_flies_compliant(circular):
 
 def test_circular_flown_separation_and_formation(circular):
     """The mission's 100 m separation holds on the simulator's states (the plan keeps >= 128 m,
-    the trackers' errors must not eat the rest), and the flight follows the plan.  Measured:
-    10.6 m formation RMS over the 740 s, most of it the trackers' steady cross-track error of
-    ~16 m RMS in the long constant-bank orbits with wind (not the joins)."""
+    the trackers' errors must not eat the rest), and the flight follows the plan in its wind
+    (the tracker steers the plan's ground course, not its air heading: with the heading the
+    cross-track error swung +-20 m once per orbit and the formation RMS was 10.6 m)."""
     _, p = circular.pos()
     need = float(circular.spec.task["min_separation_m"])
     assert _min_pair_distance(p) >= need
-    assert circular.rep.formation_settled_rms_m < 14.0
+    assert circular.rep.formation_settled_rms_m < 4.0
     assert circular.rep.formation.max_abs_m < 40.0
 
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from planner.airframes import airframe
 from planner.envelope import admissibility
 from planner.plan import Track
-from planner.tracking import Measured, Tracker, reference_at
+from planner.tracking import Measured, Tracker, reference_at, reference_crab
 
 
 def _straight_track(v: float = 40.0, n: int = 601, dt: float = 0.1) -> Track:
@@ -43,6 +43,53 @@ def test_on_reference_gives_the_reference() -> None:
     sp = trk.update(Measured(10.0, 400.0, 0.0, 0.0, 0.0, 40.0))
     assert abs(sp.airspeed_mps - 40.0) < 1e-6
     assert abs(sp.turn_rate_rps) < 1e-9
+
+
+def _crosswind_circle(wind_east: float = 5.0, n: int = 3001, dt: float = 0.1) -> Track:
+    """A 600 m clockwise circle flown at 40 m/s over the ground in a steady easterly-blowing
+    wind, as the planners write it: ground positions, the **air** heading and airspeed."""
+    t = np.arange(n) * dt
+    rate = 40.0 / 600.0
+    th = rate * t
+    north, east = 600.0 * np.cos(th), 600.0 * np.sin(th)
+    course = th + math.pi / 2
+    ground = 40.0 * np.exp(1j * course)
+    air = ground - 1j * wind_east
+    return Track(
+        t_s=t,
+        north_m=north,
+        east_m=east,
+        up_m=np.full(n, 300.0),
+        heading_rad=np.angle(air),
+        airspeed_mps=np.abs(air),
+        turn_rate_rps=np.gradient(np.unwrap(np.angle(air)), t),
+    )
+
+
+def test_reference_crab_is_course_minus_air_heading() -> None:
+    tr = _crosswind_circle()
+    for k in (100, 777, 2000):
+        t = float(tr.t_s[k] + 0.03)
+        course = 40.0 / 600.0 * t + math.pi / 2
+        want = math.remainder(course - reference_at(tr, t)[3], 2 * math.pi)
+        assert abs(reference_crab(tr, t) - want) < 2e-3
+    assert reference_crab(_straight_track(), 3.0) == 0.0
+
+
+def test_on_the_ground_path_in_wind_needs_no_correction() -> None:
+    """A vehicle exactly on the reference in a crosswind (its course is the path's, its heading
+    crabbed) gets the reference's own turn rate: the tracker compares course with course (with
+    the air heading it saw a ~7 deg course error and flew ~20 m off the path to cancel it)."""
+    env = airframe("c172p").envelope
+    tr = _crosswind_circle()
+    trk = Tracker(env, tr)
+    k = 1234
+    t = float(tr.t_s[k])
+    course = 40.0 / 600.0 * t + math.pi / 2
+    m = Measured(t, float(tr.north_m[k]), float(tr.east_m[k]), course, 0.0, 40.0)
+    sp = trk.update(m)
+    assert abs(sp.cross_error_m) < 1e-6 and abs(sp.along_error_m) < 1e-6
+    assert abs(sp.turn_rate_rps - float(tr.turn_rate_rps[k])) < 2e-3 * 0.35
 
 
 def test_closes_cross_track_error_in_the_right_direction() -> None:
