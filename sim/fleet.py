@@ -18,7 +18,10 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import queue
 import select
+import signal
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -245,8 +248,6 @@ def _worker(
     start_ref: mp.Value,
     mode: str | None = None,
 ) -> None:
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and sets `stop`
     try:
         fleet = Fleet(spec, only=ids, seed=seed, personality=personality, initial_mode=mode)
@@ -309,49 +310,58 @@ def run_sitl(
         )
         for g in groups
     ]
-    for p in procs:
-        p.start()
+    # Ctrl-C sets a flag instead of raising: a KeyboardInterrupt inside Queue.get can cut a
+    # message in half and leave the pipe unreadable (suspected in a Ctrl-C hang seen under load)
+    interrupted = threading.Event()
+    old_handler = None
+    if threading.current_thread() is threading.main_thread():
+        old_handler = signal.signal(signal.SIGINT, lambda _s, _f: interrupted.set())
     addresses: dict[str, tuple[str, int]] = {}
     summaries: list[dict[str, object]] = []
     t_reached = 0.0
+
+    def collect(deadline: float) -> None:
+        nonlocal t_reached
+        while len(summaries) < len(ids) and time.monotonic() < deadline:
+            try:
+                kind, payload = ready.get(timeout=0.2)
+            except queue.Empty:
+                if not any(p.is_alive() for p in procs):
+                    return
+                if interrupted.is_set() and not stop.is_set():
+                    return  # stop the workers first, then collect what they report
+                continue
+            if kind == "done":
+                t, summ = payload
+                t_reached = max(t_reached, t)
+                summaries.extend(summ)
+            elif kind == "error":
+                raise RuntimeError(str(payload))
+
     try:
-        for _ in procs:
-            kind, payload = ready.get(timeout=120)
+        for p in procs:
+            p.start()
+        t_end = time.monotonic() + 120
+        while len(addresses) < len(ids) and not interrupted.is_set():
+            if time.monotonic() > t_end:
+                raise RuntimeError("the SITL workers did not start within 120 s")
+            try:
+                kind, payload = ready.get(timeout=0.2)
+            except queue.Empty:
+                continue
             if kind == "error":
                 raise RuntimeError(str(payload))
             addresses.update(payload)
-        if on_ready is not None:
-            on_ready({i: addresses[i] for i in ids})
-        start_ref.value = time.monotonic()
-        go.set()
-        done = 0
-        while done < len(procs):
-            try:
-                kind, payload = ready.get(timeout=0.2)
-            except Exception:  # queue.Empty: keep waiting (Ctrl-C lands here)
-                if not any(p.is_alive() for p in procs):
-                    break
-                continue
-            if kind == "done":
-                done += 1
-                t, summ = payload
-                t_reached = max(t_reached, t)
-                summaries.extend(summ)
-    except KeyboardInterrupt:
-        stop.set()
-        go.set()
-        deadline = time.monotonic() + 5
-        done = len(summaries)
-        while done < len(procs) and time.monotonic() < deadline:
-            try:
-                kind, payload = ready.get(timeout=0.2)
-            except Exception:
-                continue
-            if kind == "done":
-                done += 1
-                t, summ = payload
-                t_reached = max(t_reached, t)
-                summaries.extend(summ)
+        if not interrupted.is_set():
+            if on_ready is not None:
+                on_ready({i: addresses[i] for i in ids})
+            start_ref.value = time.monotonic()
+            go.set()
+            collect(math.inf)
+        if interrupted.is_set():
+            stop.set()
+            go.set()
+            collect(time.monotonic() + 5.0)
     finally:
         stop.set()
         go.set()
@@ -360,6 +370,8 @@ def run_sitl(
             if p.is_alive():
                 p.terminate()
                 p.join(timeout=2)
+        if old_handler is not None:
+            signal.signal(signal.SIGINT, old_handler)
     order = {i: k for k, i in enumerate(ids)}
     summaries.sort(key=lambda s: order.get(str(s["id"]), 0))
     return t_reached, summaries
