@@ -2,9 +2,12 @@
 
 The reference generators give each vehicle a feasible reference (position, heading, airspeed,
 turn rate per sample). A real aircraft drifts off it (wind, model error, delays), so the
-closed loop adds feedback: along-track error trims the airspeed, cross-track and heading
-errors trim the turn rate. The correction is then projected back into the envelope, in this
-order, so the promise "every setpoint sent is feasible" holds for the corrected command too:
+closed loop adds feedback: along-track error trims the airspeed, cross-track and course
+errors trim the turn rate.  Errors are taken along the reference's **ground course** (the
+plans carry the air heading; :func:`reference_crab` adds the wind correction angle the plan
+flies), so a vehicle on the path in wind gets no correction.  The correction is then
+projected back into the envelope, in this order, so the promise "every setpoint sent is
+feasible" holds for the corrected command too:
 
 1. airspeed rate-limited by ``accel_max`` from the previous command, then clipped to
    ``[v_min, v_max]``;
