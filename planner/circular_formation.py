@@ -1079,7 +1079,6 @@ class CircularFormationProblem(Problem[OrbitClock]):
                     cands.append((k_b + n_t, cp, k_b, n_t))
         cands.sort(key=lambda x: x[0])
         med = self.media[i]
-        lim = self.limits[i]
         others = [c for j, c in enumerate(agent.board) if j != i]
         stride = max(1, round(2.0 / dt))
         full = 0
@@ -1097,10 +1096,7 @@ class CircularFormationProblem(Problem[OrbitClock]):
             z = np.concatenate([zh, cp.z, zc, zb])
             # cheap prefilter on a coarse grid: separation from every other contract
             idx = np.arange(k + stride, k + z.size, stride)
-            if any(
-                float(np.min(np.abs(z[idx - k] - o.positions_at(idx)))) < self.sep_thr
-                for o in others
-            ):
+            if not self._clear_coarse(z[idx - k], idx, others):
                 continue
             zd = np.concatenate([zdh, cp.zd, zdc, zdb])
             zdd = np.concatenate([zddh, cp.zdd, zddc, zddb])
@@ -1114,14 +1110,28 @@ class CircularFormationProblem(Problem[OrbitClock]):
             }
             con = Contract(k, z, zd, zdd, slot, "slot", med, dt, info)
             full += 1
-            v, hd, w = con.block(k + 1, con.k_term + 3)[1:]
-            if lim.ok(v, hd, w, agent.last()) and all(
-                separated(con, o, k + 1, self.sep_thr, self.d_sep) for o in others
-            ):
+            if self._passes(agent, con, others):
                 return con
             if full >= STRAIGHT_FULL_CHECKS:
                 break
         return None
+
+    def _clear_coarse(
+        self, z: ComplexArray, idx: NDArray[np.int64], others: list[Contract]
+    ) -> bool:
+        """Prefilter: positions ``z`` at samples ``idx`` keep the separation threshold from
+        every other contract (a coarse grid; :meth:`_passes` is the real check)."""
+        return all(float(np.min(np.abs(z - o.positions_at(idx)))) >= self.sep_thr for o in others)
+
+    def _passes(self, agent: CircularAgent, con: Contract, others: list[Contract]) -> bool:
+        """The acceptance check of a new contract: every sample up to two past its terminal
+        start admissible for the agent's envelope (rates against its last sample), and
+        separated from every other agent's contract forever."""
+        k = con.k0
+        v, hd, w = con.block(k + 1, con.k_term + 3)[1:]
+        return self.limits[agent.index].ok(v, hd, w, agent.last()) and all(
+            separated(con, o, k + 1, self.sep_thr, self.d_sep) for o in others
+        )
 
     def _try_blend(
         self,
@@ -1156,7 +1166,7 @@ class CircularFormationProblem(Problem[OrbitClock]):
             v, hd, w = med.air(idx, zd, zdd)
             if not lim.ok(v, hd, w, (0.0, 0.0, 0.0), rates=False):
                 continue
-            if any(float(np.min(np.abs(z - o.positions_at(idx)))) < self.sep_thr for o in others):
+            if not self._clear_coarse(z, idx, others):
                 continue
             # the full check of the candidate contract
             psi = blend_psi(np.arange(n_t + 1) / n_t, hold, target)
@@ -1166,10 +1176,7 @@ class CircularFormationProblem(Problem[OrbitClock]):
             info = {"T_s": big_t, "E_rad": e}
             con = Contract(k, z, zd, zdd, target, kind, med, dt, info)
             full += 1
-            v, hd, w = con.block(k + 1, con.k_term + 3)[1:]
-            if lim.ok(v, hd, w, agent.last()) and all(
-                separated(con, o, k + 1, self.sep_thr, self.d_sep) for o in others
-            ):
+            if self._passes(agent, con, others):
                 return con
             if full >= max_full:
                 break
