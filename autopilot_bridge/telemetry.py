@@ -17,11 +17,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from planner.atmosphere import eas_to_tas
 from planner.frames import LocalFrame, wrap_2pi
 
 #: ISA troposphere: density ratio sigma(h) = (1 - h / 44330.8 m) ** 4.2559
-_ISA_H0_M = 44330.8
-_ISA_EXP = 4.2559
 
 ARDUPLANE_MODES = {
     0: "MANUAL",
@@ -73,17 +72,6 @@ PX4_AUTO_MODES = {
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
 MAV_MODE_FLAG_SAFETY_ARMED = 128
-
-
-def eas_to_tas(eas_mps: float, alt_amsl_m: float) -> float:
-    """Equivalent -> true airspeed with the ISA density ratio at ``alt_amsl_m``."""
-    sigma = max(1.0 - max(alt_amsl_m, -500.0) / _ISA_H0_M, 1e-3) ** _ISA_EXP
-    return eas_mps / math.sqrt(sigma)
-
-
-def tas_to_eas(tas_mps: float, alt_amsl_m: float) -> float:
-    """True -> equivalent airspeed (inverse of :func:`eas_to_tas`)."""
-    return tas_mps / eas_to_tas(1.0, alt_amsl_m)
 
 
 def mode_name(autopilot: int, custom_mode: int) -> str:

@@ -24,6 +24,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from autopilot_bridge.connection import parse_connection
 from mission.errors import InputError, Problem
 from mission.loader import NodePath, YamlDocument, field_path, line_of, load_yaml, parse_yaml
 from planner.airframes import AIRFRAMES, Airframe
@@ -43,9 +44,6 @@ ENVELOPE_REQUIRED = (
     "accel_max_mps2",
     "turn_accel_max_rps2",
 )
-
-#: Connection-string schemes that take ``scheme:host:port``.
-_NET_SCHEMES = ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin")
 
 
 def resolve_airframe(name: str) -> Airframe:
@@ -202,6 +200,14 @@ class Point2(_Model):
     east_m: Finite
 
 
+class FormationWaypoint(_Model):
+    """A waypoint of a formation: horizontal position, optionally the altitude to fly to."""
+
+    north_m: Finite
+    east_m: Finite
+    up_m: Finite | None = None
+
+
 class Point3(_Model):
     """A point of the local frame."""
 
@@ -232,7 +238,7 @@ class _Timed(_Model):
 class _Formation(_Timed):
     cruise_mps: Positive
     acceptance_radius_m: Positive
-    waypoints: Annotated[list[Point2], Field(min_length=1)]
+    waypoints: Annotated[list[FormationWaypoint], Field(min_length=1)]
 
 
 class RigidFormation(_Formation):
@@ -735,13 +741,10 @@ def _check_vehicle_parts(i: int, rv: Any) -> Found:
 
 
 def _check_link(loc: tuple[Any, ...], link: str) -> Found:
-    if any(c.isspace() for c in link):
-        return [(loc, f"connection string must not contain spaces, got {_short(link)}")]
-    scheme, sep, rest = link.partition(":")
-    if sep and scheme in _NET_SCHEMES:
-        host, sep2, port = rest.rpartition(":")
-        if not sep2 or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
-            return [(loc, f"expected {scheme}:HOST:PORT with PORT 1-65535, got {_short(link)}")]
+    try:
+        parse_connection(link)
+    except ValueError as e:
+        return [(loc, str(e))]
     return []
 
 
@@ -806,6 +809,15 @@ def _check_mission(m: Any, ids: list[str] | None, n_vehicles: int | None) -> Fou
         found += _check_corridor(m, ids)
     if isinstance(m, LeaderFollower):
         found += _check_leader_follower(m, ids)
+        for k, w in enumerate(m.waypoints):
+            if w.up_m is not None:  # its laws are planar: an altitude would be ignored
+                found.append(
+                    (
+                        (*at, "waypoints", k, "up_m"),
+                        "leader_follower flies level (rigid_formation and reconfiguration "
+                        "take an altitude per waypoint)",
+                    )
+                )
     if isinstance(m, SphericalFormation):
         found += _check_spherical(m, ids)
     if isinstance(m, CircularFormation):

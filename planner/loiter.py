@@ -44,6 +44,23 @@ def safe_loiter_plan(env: Envelope, airspeed_mps: float, factor: float = 1.3) ->
     return LoiterPlan(r, v, math.atan(v * v / (g * r)))
 
 
+def loiter_radius_at(env: Envelope, airspeed_mps: float, factor: float = 1.3) -> float:
+    """Radius (m) of a loiter the envelope admits flown at exactly ``airspeed_mps`` (which the
+    caller cannot change: a fallback the autopilot flies on its own at its last speed target).
+
+    ``factor`` x the smallest radius the turn-radius and bank limits allow, widened until the
+    stall-in-turn floor admits the speed (at most 8x; a speed at the bare stall-margin floor is
+    admissible only on a straight line, so the widest circle is returned then).
+    """
+    v = min(max(airspeed_mps, env.v_min_mps), env.v_max_mps)
+    r = factor * max(env.r_min_m, v * v / (env.g_mps2 * math.tan(env.bank_max_rad)))
+    for _ in range(24):
+        if v >= float(env.speed_min(v / r)):
+            break
+        r *= 1.1
+    return r
+
+
 def tangent_loiter_centre(
     north_m: float,
     east_m: float,

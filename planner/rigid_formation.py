@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.envelope import admissibility_3d
 from planner.frames import wrap_pi
 from planner.plan import Plan, Track
 from planner.problem import (
@@ -54,6 +55,7 @@ from planner.problem import (
     team_fields,
 )
 from planner.spec import MissionSpec
+from planner.vertical import altitude_profile, vertical_limits
 from planner.virtual_structure import (
     BLEND_D1_MAX,
     BLEND_D2_MAX,
@@ -83,6 +85,8 @@ class FormationSetup(TeamSetup):
         shape_phase: phase index of each mission shape (len S; rigid: [0]).
         shape_from_wp: ``from_waypoint`` of each mission shape (rigid: [0]).
         waypoints: (W, 2) north/east of the reference point's waypoints, m.
+        waypoint_up: (W,) altitude the formation flies to on the leg to each waypoint (its mean
+            altitude, vehicles keeping their vertical offsets), m; NaN keeps the previous one.
         dt: sample period, s.
         duration_max: time limit, s.
         cruise: team-goal speed, m/s.
@@ -102,6 +106,7 @@ class FormationSetup(TeamSetup):
     shape_phase: tuple[int, ...]
     shape_from_wp: tuple[int, ...]
     waypoints: FloatArray
+    waypoint_up: FloatArray
     dt: float
     duration_max: float
     cruise: float
@@ -737,13 +742,14 @@ class FormationProblem(Problem[VSState]):
         north = pn + lg["a"] * cf - lg["b"] * sf
         east = pe + lg["a"] * sf + lg["b"] * cf
         heading = wrap_pi(psi + np.arctan2(lg["y"], lg["x"]))
+        dz = self._climb(t, np.array([s.wp for s in states]), lg["v"], lg["w"])
         vehicles = []
         for i in range(len(su.ids)):
             tr = Track(
                 t_s=t,
                 north_m=north[:, i],
                 east_m=east[:, i],
-                up_m=np.full(ns, float(su.up_m[i])),
+                up_m=float(su.up_m[i]) + dz,
                 heading_rad=heading[:, i],
                 airspeed_mps=lg["v"][:, i],
                 turn_rate_rps=lg["w"][:, i],
@@ -751,6 +757,54 @@ class FormationProblem(Problem[VSState]):
             vehicles.append(su.vehicle_plan(i, tr))
         extras = self._extras(result, states, planning or {})
         return Plan(su.name, dict(su.origin), su.dt, vehicles, extras)
+
+    def _climb(
+        self, t: FloatArray, wp: NDArray[np.int64], v: FloatArray, w: FloatArray
+    ) -> FloatArray:
+        """The formation's altitude change at each sample, m (zeros for a level mission).
+
+        The vertical channel of :mod:`planner.vertical`: the leg to waypoint k flies to its
+        ``up_m``.  The planar plan does not change; every member's samples are re-checked in 3-D
+        (turn plus pull-up load factor, flight-path angle) and the climb is made gentler until
+        they pass.
+
+        Raises:
+            ValueError: no climb profile passes (a member sits at its stall-in-turn floor), or
+                the plan ends before the last altitude is reached.
+        """
+        su = self.setup
+        z0 = float(np.mean(su.up_m))
+        if np.all(np.isnan(su.waypoint_up)):
+            return np.zeros_like(t)
+        tgt_wp = np.empty(len(su.waypoints))
+        cur = z0
+        for k, up in enumerate(su.waypoint_up):
+            cur = cur if math.isnan(up) else float(up)
+            tgt_wp[k] = cur
+        target = tgt_wp[np.minimum(wp, len(su.waypoints) - 1)]
+        fraction = 0.7
+        for _ in range(5):
+            c_max, a_max = vertical_limits(su.envelopes, fraction)
+            z, c = altitude_profile(t, target, z0, c_max, a_max)
+            ok = all(
+                bool(admissibility_3d(env, t, v[:, i], w[:, i], c).ok.all())
+                for i, env in enumerate(su.envelopes)
+            )
+            if ok:
+                break
+            fraction *= 0.5
+        else:
+            raise ValueError(
+                "no altitude profile keeps every member inside its envelope in 3-D (the planar "
+                "plan leaves no stall margin for a pull-up)"
+            )
+        if abs(z[-1] - tgt_wp[-1]) > 0.5:
+            raise ValueError(
+                f"the plan ends {abs(z[-1] - tgt_wp[-1]):.0f} m short of the last altitude "
+                f"({tgt_wp[-1]:g} m): the legs are too short for the climb at "
+                f"{c_max:.2g} m/s; add a waypoint or a longer leg"
+            )
+        return z - z0
 
     def _extras(
         self, result: RunResult[VSState], states: list[VSState], planning: dict[str, Any]
@@ -904,6 +958,9 @@ def setup_from_spec(
         shape_phase=tuple(shape_phase),
         shape_from_wp=tuple(shape_from_wp),
         waypoints=np.array([[w["north_m"], w["east_m"]] for w in task["waypoints"]], float),
+        waypoint_up=np.array(
+            [math.nan if w.get("up_m") is None else w["up_m"] for w in task["waypoints"]], float
+        ),
         dt=float(task["dt_s"]),
         duration_max=float(task["duration_max_s"]),
         cruise=float(task["cruise_mps"]),

@@ -58,6 +58,7 @@ class TrackingGains:
     max_cross_angle_rad: float = math.radians(25.0)
     cross_track_distance_m: float = 120.0
     limit_fraction: float = 0.9
+    speed_margin_mps: float = 0.0
     speed_lead_s: float = 0.0
     turn_lead_s: float = 0.0
     altitude_lead_s: float = 0.0
@@ -71,7 +72,9 @@ class TrackingGains:
 #: radar example 2-3 -> 0.8 m); the feedback is kept to 80 % of the turn-rate limit because
 #: the c172p's lightly damped Dutch roll overshoots a commanded turn by ~10 % (with 90 % the
 #: flown radius came within 3 m of r_min).  The bare defaults suit an ideal follower.
-AUTOPILOT_GAINS = TrackingGains(speed_lead_s=2.0, altitude_lead_s=5.0, limit_fraction=0.8)
+AUTOPILOT_GAINS = TrackingGains(
+    speed_lead_s=2.0, altitude_lead_s=5.0, limit_fraction=0.8, speed_margin_mps=1.0
+)
 
 
 @dataclass(frozen=True)
@@ -212,6 +215,10 @@ class Tracker:
         v_cmd = v_ref + float(
             np.clip(g.k_along_per_s * along, -g.max_speed_trim_mps, g.max_speed_trim_mps)
         )
+        if g.speed_margin_mps:
+            lo = min(self.env.v_min_mps + g.speed_margin_mps, v_ref)
+            hi = max(self.env.v_max_mps - g.speed_margin_mps, v_ref)
+            v_cmd = min(max(v_cmd, lo), hi)
         # Intercept: steer towards a course that closes the cross-track error smoothly.
         intercept = -g.max_cross_angle_rad * math.tanh(cross / g.cross_track_distance_m)
         course_err = float(wrap_pi(chi_ref + intercept - m.course_rad))

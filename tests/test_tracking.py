@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -146,3 +147,26 @@ def test_setpoints_always_admissible(measurements, name) -> None:
     # the first command may jump from nothing; rates are checked between commands
     adm = admissibility(env, t, v, w)
     assert adm.all_ok, adm.worst()
+
+
+def test_autopilot_gains_keep_feedback_off_the_speed_limits() -> None:
+    from planner.tracking import AUTOPILOT_GAINS
+
+    env = airframe("c172p").envelope
+    tr = _straight_track(v=32.0)  # the reference 2 m/s above v_min
+    g = AUTOPILOT_GAINS
+    assert g.speed_margin_mps > 0
+    trk = Tracker(env, tr, g)
+    # far ahead of the reference: the feedback wants to slow down hard, but stops at
+    # v_min + margin (31 m/s), not at v_min; the reference itself (32) is above that
+    for k in range(200):
+        t = 0.1 * k
+        sp = trk.update(Measured(t, 32.0 * t + 200.0, 0.0, 0.0, 0.0, 32.0))
+    assert sp.airspeed_mps == pytest.approx(env.v_min_mps + g.speed_margin_mps)
+    # a reference below v_min + margin is flown as it is (the plan's own speed)
+    slow = _straight_track(v=30.5)
+    trk = Tracker(env, slow, g)
+    for k in range(200):
+        t = 0.1 * k
+        sp = trk.update(Measured(t, 30.5 * t + 200.0, 0.0, 0.0, 0.0, 30.5))
+    assert sp.airspeed_mps == pytest.approx(30.5, abs=1e-6)
