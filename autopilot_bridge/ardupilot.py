@@ -8,8 +8,14 @@ MAV_CMD_GUIDED_CHANGE_SPEED and altitude as MAV_CMD_GUIDED_CHANGE_ALTITUDE, both
 and both ACKed, so they are *not* streamed: a target is sent when it moved by more than a dead
 band, at most one in flight per command (a newer target waits for the ACK of the previous one),
 and refreshed at ``command_refresh_s``.  The speed command carries the envelope's acceleration
-limit (p3) so ArduPlane slews between targets as the planner does; the altitude command carries
-the envelope's climb-rate limit.
+limit (p3) so ArduPlane slews between targets as the planner does.
+
+The altitude command carries p3 = 0 and the bridge itself moves the target along the plan (the
+tracker's altitude setpoint, which the planner already limits to the envelope's climb rate).
+Why not p3 = the climb rate: real ArduPlane (4.5-4.7, ``ModeGuided::update_target_altitude``)
+clamps its interim target to the *current* altitude +- p3 * dt on every update, so the target
+never leads the aircraft and TECS barely climbs (measured on ArduPlane 4.7 SITL: +40 m asked
+at p3 = 3 m/s gave +2 m in 20 s; p3 = 0, read as 1000 m/s, gave +39 m in 15 s).
 
 ``ardupilot-heading``: the portable route (ArduPlane and PX4's Guided Course accept it):
 MAV_CMD_GUIDED_CHANGE_HEADING with the heading ``heading_lead_s`` ahead along the commanded turn
@@ -17,10 +23,19 @@ and a lateral-acceleration limit p3 = V |omega| plus a small margin, capped by t
 bank and radius limits (g tan(bank_max) and V^2 / r_min), so the autopilot turns at about the
 commanded rate and never harder than the envelope.  Rate-limited to ``heading_command_hz``.
 
-Both: GUIDED_CHANGE targets never expire, so the bridge's failsafe calls :meth:`safe_loiter`,
-which sends GUIDED_CHANGE_SPEED to an admissible loiter speed and DO_REPOSITION (COMMAND_INT,
-p2 bit 0 = switch to GUIDED, p3 = radius) at the current position; DO_REPOSITION also cancels a
-heading override.
+Failsafe.  GUIDED_CHANGE targets never expire, so the bridge's failsafe calls
+:meth:`ArduPlaneGuided.safe_loiter`: GUIDED_CHANGE_SPEED to an admissible loiter speed,
+DO_REPOSITION (COMMAND_INT, p2 bit 0 = switch to GUIDED, p3 = radius, p4 = 0 clockwise) on a
+circle joined on a tangent, and GUIDED_CHANGE_ALTITUDE to the loiter altitude (the last altitude
+commanded): ArduPlane ignores DO_REPOSITION's altitude once a GUIDED_CHANGE_ALTITUDE has been
+accepted, until the next mode change.  A link that dies both ways reaches none of that, so
+while it streams the roll profile also keeps ArduPlane's own fallback ready: every
+:data:`FALLBACK_PERIOD_S` a DO_REPOSITION without the mode flag moves the guided loiter point to
+the admissible tangent circle the aircraft would join when the roll override lapses (3 s after
+the last roll message).  In GUIDED with the roll override fresh that point is not flown, and its
+altitude is ignored as above, so it changes nothing until the override lapses; then ArduPlane
+loiters there, at its last speed and altitude targets, instead of flying back to where it
+entered GUIDED (possibly across the formation).
 """
 
 from __future__ import annotations
@@ -33,6 +48,7 @@ from typing import Any
 from autopilot_bridge.link import (
     MAV,
     CommandError,
+    all_of,
     deg_e7,
 )
 from autopilot_bridge.profile import (
@@ -46,9 +62,9 @@ from autopilot_bridge.profile import (
 from autopilot_bridge.telemetry import (
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_MODE_FLAG_SAFETY_ARMED,
-    tas_to_eas,
 )
-from planner.loiter import tangent_loiter_centre
+from planner.atmosphere import tas_to_eas
+from planner.loiter import loiter_radius_at, tangent_loiter_centre
 
 GUIDED = 15
 TYPE_MASK_ROLL_ONLY = 198  # ignore pitch rate(2), yaw rate(4), throttle(64), attitude(128)
@@ -59,6 +75,8 @@ CMD_SET_MESSAGE_INTERVAL = 511
 #: vehicle seconds to bank into a failsafe loiter: its tangent point is placed this far beyond
 #: where the loiter takes over, so the entry turn builds up gently instead of chasing the circle
 LOITER_ROLL_IN_S = 1.5
+#: vehicle seconds between refreshes of ArduPlane's own fallback loiter point (module docstring)
+FALLBACK_PERIOD_S = 2.0
 STREAMED = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
 
 
@@ -148,6 +166,10 @@ class ArduPlaneGuided(AutopilotProfile):
         self._alt = _Coalesced(c.altitude_deadband_m, c.command_refresh_s / c.time_scale)
         self._next_stream = 0.0
         self.roll_sent = 0
+        self._next_fallback = 0.0
+        self._fallback_future: Future[int] | None = None
+        #: DO_REPOSITIONs sent to keep ArduPlane's fallback loiter point next to the aircraft
+        self.fallback_sent = 0
 
     # --- preparation -----------------------------------------------------------------------
     def prepare(self, timeout_s: float | None = None) -> None:
@@ -282,11 +304,9 @@ class ArduPlaneGuided(AutopilotProfile):
             self._speed.future, self._speed.sent, self._speed.sent_s = f, (v,), now
         if self._alt.due(now):
             (z,) = self._alt.desired  # type: ignore[misc]
+            # p3 = 0: the target moves along the plan; a rate would pin it to the aircraft
             f = link.command_int(
-                CMD_GUIDED_CHANGE_ALTITUDE,
-                frame=MAV.MAV_FRAME_GLOBAL,
-                p3=env.climb_rate_max_mps,
-                z=z,
+                CMD_GUIDED_CHANGE_ALTITUDE, frame=MAV.MAV_FRAME_GLOBAL, p3=0.0, z=z
             )
             f.add_done_callback(self._note_result(CMD_GUIDED_CHANGE_ALTITUDE))
             self._alt.future, self._alt.sent, self._alt.sent_s = f, (z,), now
@@ -300,6 +320,69 @@ class ArduPlaneGuided(AutopilotProfile):
             if now >= self._next_stream:
                 self._keep_lateral(self.last_setpoint, now)
             self._flush_targets(now)
+            if self.fallback_loiter and now >= self._next_fallback:
+                self._send_fallback(self.last_setpoint, now)
+
+    #: keep ArduPlane's own fallback loiter next to the aircraft (module docstring); off where a
+    #: DO_REPOSITION would cancel the guidance itself (a GUIDED_CHANGE_HEADING target)
+    fallback_loiter = True
+
+    def _ahead_s(self, st: Any) -> float:
+        """Vehicle seconds from the latest telemetry to where a loiter takes over: its age, the
+        roll override's hold, the roll-in."""
+        g = self.ctx.tracker.gpi
+        clock = self.vehicle_clock
+        if clock is not None and g is not None:
+            stale = clock() - g.time_boot_ms * 1e-3
+        else:
+            stale = (time.monotonic() - st.t_s) * self.ctx.config.time_scale
+        return stale + self.override_hold_s + LOITER_ROLL_IN_S
+
+    def _tangent_loiter(self, st: Any, radius_m: float) -> tuple[float, float]:
+        """(lat, lon) deg of the centre of the clockwise loiter of ``radius_m`` the aircraft
+        joins on a tangent where the autopilot takes it over (:func:`tangent_loiter_centre`)."""
+        cn, ce = tangent_loiter_centre(
+            st.north_m,
+            st.east_m,
+            st.course_rad,
+            st.groundspeed_mps,
+            st.turn_rate_rps,
+            radius_m,
+            self._ahead_s(st),
+        )
+        lat, lon, _ = self.ctx.frame.to_geodetic(cn, ce, st.up_m)
+        return lat, lon
+
+    def _alt_target_amsl(self, st: Any) -> float:
+        """The altitude last commanded (AMSL, m), else the current one."""
+        sent = self._alt.sent
+        return float(sent[0]) if sent is not None else float(st.alt_m)
+
+    def _send_fallback(self, sp: Setpoint, now: float) -> None:
+        f = self._fallback_future
+        if f is not None and not f.done():
+            return
+        st = self.state()
+        if st is None:
+            return
+        ctx = self.ctx
+        self._next_fallback = now + FALLBACK_PERIOD_S / ctx.config.time_scale
+        # flown at the last speed target, which nobody can change once the link is gone
+        r = loiter_radius_at(ctx.envelope, sp.airspeed_mps, ctx.config.loiter_radius_factor)
+        lat, lon = self._tangent_loiter(st, r)
+        f = ctx.link.command_int(
+            MAV.MAV_CMD_DO_REPOSITION,
+            frame=MAV.MAV_FRAME_GLOBAL,
+            p1=-1.0,
+            p2=0.0,  # no mode change: a vehicle a pilot took out of GUIDED stays out
+            p3=r,
+            p4=0.0,
+            x=deg_e7(lat),
+            y=deg_e7(lon),
+            z=self._alt_target_amsl(st),
+        )
+        self._fallback_future = f
+        self.fallback_sent += 1
 
     def _keep_lateral(self, sp: Setpoint, now: float) -> None:
         self._send_roll(sp, now)
@@ -319,43 +402,35 @@ class ArduPlaneGuided(AutopilotProfile):
             if ctx.config.airspeed_is_eas
             else (lp.airspeed_mps)
         )
-        link.command_int(CMD_GUIDED_CHANGE_SPEED, p1=0.0, p2=v_cmd, p3=ctx.envelope.accel_max_mps2)
         if st is not None and not first and self._loiter_point is not None:
             lat, lon, alt = self._loiter_point
         elif st is not None:
             # joined on a tangent (tangent_loiter_centre says why) where the autopilot starts
             # it: the last position dead-reckoned over its age, the override's hold, a roll-in
-            g = ctx.tracker.gpi
-            clock = self.vehicle_clock
-            if clock is not None and g is not None:
-                stale = clock() - g.time_boot_ms * 1e-3
-            else:
-                stale = (time.monotonic() - st.t_s) * ctx.config.time_scale
-            cn, ce = tangent_loiter_centre(
-                st.north_m,
-                st.east_m,
-                st.course_rad,
-                st.groundspeed_mps,
-                st.turn_rate_rps,
-                lp.radius_m,
-                stale + self.override_hold_s + LOITER_ROLL_IN_S,
-            )
-            lat, lon, _ = ctx.frame.to_geodetic(cn, ce, st.up_m)
-            alt = st.alt_m
+            lat, lon = self._tangent_loiter(st, lp.radius_m)
+            alt = self._alt_target_amsl(st)  # the altitude it was told to fly, not wherever
             self._loiter_point = (lat, lon, alt)
         else:  # never heard a position: loiter at the origin's altitude above it
             lat, lon, alt = ctx.frame.lat_deg, ctx.frame.lon_deg, ctx.frame.alt_m + 100.0
-        return link.command_int(
+        repo = link.command_int(
             MAV.MAV_CMD_DO_REPOSITION,
             frame=MAV.MAV_FRAME_GLOBAL,
             p1=-1.0,
             p2=float(MAV.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE),
             p3=lp.radius_m,
-            p4=math.nan,
+            p4=0.0,  # clockwise (NaN would also mean that, but nothing non-finite goes out)
             x=deg_e7(lat),
             y=deg_e7(lon),
             z=alt,
         )
+        # after any accepted GUIDED_CHANGE_ALTITUDE ArduPlane ignores DO_REPOSITION's altitude
+        # until the next mode change: say it again the way it listens
+        altc = link.command_int(CMD_GUIDED_CHANGE_ALTITUDE, frame=MAV.MAV_FRAME_GLOBAL, z=alt)
+        # speed last: GUIDED_CHANGE_SPEED fails outside GUIDED, which DO_REPOSITION switches to
+        speed = link.command_int(
+            CMD_GUIDED_CHANGE_SPEED, p1=0.0, p2=v_cmd, p3=ctx.envelope.accel_max_mps2
+        )
+        return all_of([repo, altc, speed])
 
     def in_guided(self, heartbeat: Any) -> bool:
         return int(heartbeat.custom_mode) == GUIDED
@@ -422,6 +497,7 @@ class ArduPlaneGuidedHeading(ArduPlaneGuided):
         self.heading_sent = 0
 
     override_hold_s = 0.0  # no roll override: the loiter takes over at once
+    fallback_loiter = False  # DO_REPOSITION cancels the GUIDED_CHANGE_HEADING target
 
     def _on_guided_entry(self) -> None:
         """No roll override here: it would outrank the heading target for 3 s."""

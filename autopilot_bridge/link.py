@@ -24,6 +24,7 @@ import collections
 import contextlib
 import logging
 import math
+import os
 import selectors
 import socket
 import struct
@@ -183,7 +184,10 @@ class _MavutilTransport:
         from pymavlink import mavutil
 
         try:
-            self.f = mavutil.mavlink_connection(url, autoreconnect=True)
+            # pymavlink prints its connection retries on stdout, which is the CLI's output;
+            # the error raised says the same once
+            with open(os.devnull, "w") as quiet, contextlib.redirect_stdout(quiet):
+                self.f = mavutil.mavlink_connection(url, autoreconnect=True)
         except Exception as e:  # pymavlink raises many types for bad devices
             raise LinkError(f"{url}: {e}") from None
         if getattr(self.f, "fd", None) is None:
@@ -819,6 +823,36 @@ def wait_all(futures: list[Future[int]], timeout_s: float) -> list[int | BaseExc
             out.append(f.result(timeout=max(0.0, deadline - time.monotonic())))
         except BaseException as e:
             out.append(e)
+    return out
+
+
+def all_of(futures: list[Future[int]]) -> Future[int]:
+    """One future for several commands: ACCEPTED (0) when every one was, else the first other
+    result in list order; the first exception (a timeout) when one raised."""
+    out: Future[int] = Future()
+    left = [len(futures)]
+    lock = threading.Lock()
+
+    def done(_f: Future[int]) -> None:
+        with lock:
+            left[0] -= 1
+            if left[0]:
+                return
+        for f in futures:
+            exc = f.exception() if not f.cancelled() else CommandError("cancelled", 0, -1)
+            if exc is not None:
+                out.set_exception(exc)
+                return
+        for f in futures:
+            if f.result() != mavlink.MAV_RESULT_ACCEPTED:
+                out.set_result(f.result())
+                return
+        out.set_result(mavlink.MAV_RESULT_ACCEPTED)
+
+    if not futures:
+        out.set_result(mavlink.MAV_RESULT_ACCEPTED)
+    for f in futures:
+        f.add_done_callback(done)
     return out
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot_bridge.link import open_transport
-from autopilot_bridge.telemetry import TelemetryTracker
+from autopilot_bridge.telemetry import TelemetryTracker, mode_name
 from autopilot_bridge.tlog import TlogStats, read_tlog
 from planner.frames import LocalFrame
 from planner.plan import Plan, Track
@@ -171,9 +172,8 @@ def load_flight(
         if mt == "HEARTBEAT" and m.get_srcComponent() == 1:
             old = tr.hb
             tr.update(m, r.t_s)
-            st_mode = tr.state().mode if tr.ready else None
             if old is None or old.custom_mode != m.custom_mode:
-                modes[sysid].append((r.t_s, st_mode or ""))
+                modes[sysid].append((r.t_s, mode_name(m.autopilot, m.custom_mode)))
             continue
         if tr.update(m, r.t_s):
             s = tr.state()
@@ -375,25 +375,86 @@ def formation_error(
     plan: Plan,
     flown: Mapping[str, Track],
     dt_s: float | None = None,
+    lost_at_s: Mapping[str, float] | None = None,
 ) -> FormationError:
-    """Pairwise-distance error of the flown tracks against the plan (vehicles in both)."""
+    """Pairwise-distance error of the flown tracks against the plan (vehicles in both).
+
+    ``lost_at_s``: plan time at which a vehicle left the formation (a failsafe loss); its pairs
+    count only before it (a loitering vehicle is not a formation error of the others).
+    """
+    lost = dict(lost_at_s or {})
     ids = [vp.id for vp in plan.vehicles if vp.id in flown and len(flown[vp.id])]
-    t = _common_times(plan, flown, dt_s)
+    t = _common_times(plan, {i: flown[i] for i in ids if i not in lost}, dt_s)
+    if t.size == 0:
+        t = _common_times(plan, flown, dt_s)
     pairs = tuple((a, b) for i, a in enumerate(ids) for b in ids[i + 1 :])
     if not pairs or t.size == 0:
         return FormationError(t, np.zeros(t.size), math.nan, math.nan, pairs)
     planned = {vp.id: _interp(vp.track, t) for vp in plan.vehicles if vp.id in ids}
     got = {i: _interp(flown[i], t) for i in ids}
-    err = np.stack(
-        [
-            np.linalg.norm(got[a] - got[b], axis=1)
-            - np.linalg.norm(planned[a] - planned[b], axis=1)
-            for a, b in pairs
-        ]
-    )
-    rms_t = np.sqrt(np.mean(err**2, axis=0))
+    rows = []
+    for a, b in pairs:
+        e = np.linalg.norm(got[a] - got[b], axis=1) - np.linalg.norm(
+            planned[a] - planned[b], axis=1
+        )
+        # outside a vehicle's flown span (or after its loss) its pairs do not count
+        for v in (a, b):
+            fa = flown[v].t_s
+            e[(t < fa[0]) | (t > fa[-1]) | (t >= lost.get(v, math.inf))] = math.nan
+        rows.append(e)
+    err = np.stack(rows)
+    if not np.isfinite(err).any():
+        return FormationError(t, np.zeros(t.size), math.nan, math.nan, pairs)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # times where no pair counts
+        rms_t = np.sqrt(np.nanmean(err**2, axis=0))
+    rms_t = np.nan_to_num(rms_t)
     return FormationError(
-        t, rms_t, float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err))), pairs
+        t, rms_t, float(np.sqrt(np.nanmean(err**2))), float(np.nanmax(np.abs(err))), pairs
+    )
+
+
+@dataclass(frozen=True)
+class AltitudeError:
+    """One vehicle's flown altitude against its plan.
+
+    Attributes:
+        rms_m: RMS of flown - planned over the flight, m.
+        max_abs_m: largest |flown - planned|, m.
+        level_max_abs_m: largest |flown - planned| where the plan has been level for at least
+            ``settle_s`` (the altitude "reached": after each climb or descent), m; nan when the
+            plan is never level that long.
+        level_samples: samples counted in ``level_max_abs_m``.
+    """
+
+    rms_m: float
+    max_abs_m: float
+    level_max_abs_m: float
+    level_samples: int
+
+
+def altitude_error(
+    planned: Track, flown: Track, settle_s: float = 10.0, until_s: float = math.inf
+) -> AltitudeError | None:
+    """Flown vs planned altitude at the flown samples inside the plan (before ``until_s``);
+    None when they do not overlap."""
+    tf = flown.t_s
+    keep = (tf >= planned.t_s[0]) & (tf <= min(planned.t_s[-1], until_s))
+    if not np.any(keep):
+        return None
+    t = tf[keep]
+    err = flown.up_m[keep] - np.interp(t, planned.t_s, planned.up_m)
+    # time since the plan last changed altitude (0.05 m per step counts as level)
+    tp, up = planned.t_s, planned.up_m
+    moving = np.zeros(tp.size, dtype=bool)
+    moving[1:] = np.abs(np.diff(up)) > 0.05
+    last_move = np.where(moving, tp, -math.inf)
+    last_move = np.maximum.accumulate(last_move)
+    since = t - np.interp(t, tp, last_move, left=-math.inf)
+    level = since >= settle_s
+    lvl = float(np.max(np.abs(err[level]))) if np.any(level) else math.nan
+    return AltitudeError(
+        float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err))), lvl, int(np.sum(level))
     )
 
 

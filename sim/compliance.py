@@ -22,6 +22,9 @@ arrays. Checks (each a signed margin per sample, >= 0 compliant):
   subtracted from the velocity (steady or per sample); the acceleration is the same in the air
   and ground frames under a steady wind. ``kappa = |v_air x a| / |v_air|^3``.
 * ``bank``: ``bank_max + bank_tol - |roll|`` (rad).
+* ``airspeed_min``: ``V_true - v_min`` (m/s), where the limits name the envelope's v_min: the
+  lowest airspeed the plan and the tracker ever command, so an autopilot that undershoots a
+  slow-down below it is caught even when the stall margin still holds.
 
 A check is violated when its margin is negative for at least ``min_duration_s`` (0.5 s by
 default; the stall flag and the elevator check count from one sample). The result holds the
@@ -204,6 +207,7 @@ class ComplianceLimits:
         elevator_full: elevator_norm at or below which the elevator is "full nose up".
         sink_duration_s: how long full up elevator with sink must last, s.
         g_mps2: gravity, m/s^2.
+        v_min_mps: lowest commanded true airspeed, m/s (0: the ``airspeed_min`` check is off).
     """
 
     v_stall_mps: float
@@ -218,12 +222,15 @@ class ComplianceLimits:
     elevator_full: float = -0.95
     sink_duration_s: float = 3.0
     g_mps2: float = G_MPS2
+    v_min_mps: float = 0.0
 
     @classmethod
     def from_envelope(
         cls, env: Envelope, alpha_clmax_rad: float = math.nan, **kw: float
     ) -> ComplianceLimits:
-        """Limits from an :class:`Envelope` (its Vs, r_min and bank limit) plus alpha at CLmax."""
+        """Limits from an :class:`Envelope` (its Vs, v_min, r_min and bank limit) plus alpha at
+        CLmax."""
+        kw.setdefault("v_min_mps", env.v_min_mps)
         return cls(
             v_stall_mps=env.v_stall_mps,
             alpha_clmax_rad=alpha_clmax_rad,
@@ -449,6 +456,10 @@ def verify_flight(series: FlownSeries, limits: ComplianceLimits) -> ComplianceRe
     checks["bank"] = _check(
         "bank", "rad", t, lim.bank_max_rad + lim.bank_tol_rad - np.abs(s.roll_rad), dur
     )
+    if lim.v_min_mps > 0:
+        checks["airspeed_min"] = _check(
+            "airspeed_min", "m/s", t, s.airspeed_mps - lim.v_min_mps, dur
+        )
     return ComplianceResult(checks, float(t[0]), float(t[-1]))
 
 

@@ -38,6 +38,7 @@ def test_cut_links_loiter_the_cut_vehicles_and_the_others_carry_on():
         b.link("v1").rx_enabled = False
         cut_v = rf.fleet.time_s
         # v2: gone altogether: every packet dropped both ways
+        st2 = b.state("v2")  # v2's last telemetry before its link dies both ways
         b.link("v2").rx_enabled = False
         b.link("v2").tx_enabled = False
         samples: list[tuple[float, float]] = []
@@ -56,6 +57,19 @@ def test_cut_links_loiter_the_cut_vehicles_and_the_others_carry_on():
         }
         losses = {ev.vehicle: ev for ev in b.losses()}
         assert set(losses) == {"v1", "v2"}
+        # v2 heard nothing after the cut, yet loiters next to where it was cut, about
+        # ArduPlane's own fallback point that the bridge kept moving with it (not about where
+        # it entered GUIDED, 4 s and 160 m back), on a circle the envelope admits
+        c2, r2 = _guided_point(rf, "v2")
+        env = airframe("c172p").envelope
+        assert r2 >= env.r_min_m
+        assert b.profile("v2").fallback_sent >= 1
+        assert math.hypot(c2[0] - st2.north_m, c2[1] - st2.east_m) < r2 + 6.0 * 40.0
+        assert math.hypot(c2[0] - 0.0, c2[1] - 200.0) > 100.0
+        here = rf.vehicle("v2").vehicle.state()
+        assert math.hypot(here.north_m - c2[0], here.east_m - c2[1]) == pytest.approx(
+            r2, rel=0.25
+        )
         for ev in losses.values():
             assert ev.kind == "telemetry" and ev.loitered
             # declared after 1.5 s of silence (vehicle time), not much later
@@ -98,7 +112,7 @@ def test_planner_stop_sends_every_vehicle_to_a_loiter():
         assert set(b.status().values()) == {VehicleStatus.LOST}
         for ev in b.poll_losses():
             assert ev.kind == "planner" and "planner stopped" in ev.reason
-            assert 0.9 <= ev.vehicle_t_s - stop_v < 1.5
+            assert 0.9 - 1e-9 <= ev.vehicle_t_s - stop_v < 1.5  # 25 ms steps in floats
         time.sleep(0.3)
         for v in ("v0", "v1"):
             center, _ = _guided_point(rf, v)

@@ -223,3 +223,26 @@ def test_same_slow_speed_with_a_gentle_turn_passes(c172p_limits: ComplianceLimit
     r = verify_flight(_fly(60.0, 3.0, 20.0), c172p_limits)
     assert r.exit_code == EXIT_COMPLIANT, r.lines()
     assert r.checks["stall_speed"].worst_margin > 2.0
+
+
+def test_airspeed_below_v_min_is_a_violation_even_with_stall_margin_left() -> None:
+    from planner.airframes import airframe
+
+    env = airframe("c172p").envelope  # v_min 30, Vs 24: 1.1 Vs = 26.4
+    lim = ComplianceLimits.from_envelope(env)
+    assert lim.v_min_mps == env.v_min_mps
+    t = np.arange(0.0, 20.0, 0.1)
+    v = np.full_like(t, 35.0)
+    v[50:60] = 28.0  # 1 s under v_min, still above the stall floor
+    s = FlownSeries.from_arrays(t, np.cumsum(v) * 0.1, 0.0, v, roll_rad=0.0)
+    r = verify_flight(s, lim)
+    assert r.checks["stall_speed"].ok
+    assert r.violated == ["airspeed_min"]
+    a, b, worst = r.checks["airspeed_min"].violations[0]
+    assert b == pytest.approx(5.9, abs=0.11)
+    assert a == pytest.approx(5.0, abs=0.11) and worst == pytest.approx(-2.0)
+    # the check is off without a v_min (a bare stall check), and a short dip does not count
+    assert "airspeed_min" not in verify_flight(s, ComplianceLimits(v_stall_mps=24.0)).checks
+    v[50:60] = 35.0
+    v[50:53] = 28.0
+    assert verify_flight(FlownSeries.from_arrays(t, 0.0, 0.0, v), lim).checks["airspeed_min"].ok

@@ -6,6 +6,8 @@ in real time.  Before anything is commanded every vehicle is checked, and the co
 start (exit 2, one line per problem) when a vehicle
 
 * is missing: no HEARTBEAT within ``--timeout`` seconds (or the wrong autopilot family);
+* (before any link is opened) its plan does not reach the mission's goal within
+  ``duration_max_s``;
 * is in an unexpected mode (``--modes``; by default modes in which an autopilot flies the
   aircraft: GUIDED, LOITER, CIRCLE, AUTO, CRUISE, FBWB for ArduPlane; OFFBOARD, AUTO.LOITER,
   AUTO.MISSION for PX4), or disarmed (``fly`` takes over airborne vehicles; it never arms);
@@ -135,8 +137,9 @@ def preflight(bridge: Any, spec: Any, plan: Any, args: argparse.Namespace) -> li
     return problems
 
 
-def _fly(bridge: Any, plan: Any, args: argparse.Namespace) -> dict[str, Any]:
-    """Prepare, fly the plan in real time, return the setpoint logs (by vehicle id)."""
+def _fly(bridge: Any, plan: Any, args: argparse.Namespace) -> tuple[dict[str, Any], float]:
+    """Prepare, fly the plan in real time; the setpoint logs (by vehicle id) and the monotonic
+    time of plan t = 0."""
     from autopilot_bridge import Setpoint as BridgeSetpoint
     from mission.flight import CommandLog, _measured, plan_end_s
     from planner.tracking import AUTOPILOT_GAINS, Tracker
@@ -188,18 +191,32 @@ def _fly(bridge: Any, plan: Any, args: argparse.Namespace) -> dict[str, Any]:
             trackers.pop(ev.vehicle, None)
             print(f"fly: vehicle {ev.vehicle} lost: {ev.reason}", file=sys.stderr)
         k += 1
-    return logs
+    return logs, t0
 
 
 def run(args: argparse.Namespace) -> int:
     """Handler: check, then (with --confirm) fly; see the module docstring."""
-    from autopilot_bridge import Bridge, BridgeConfig, PrepareError, ProfileConfig
-    from mission.commands.sim import check_links, plan_or_fail
+    from autopilot_bridge import Bridge, BridgeConfig, LinkError, PrepareError, ProfileConfig
+    from mission.commands.sim import plan_or_fail
     from mission.schema import load_mission
 
+    # every pymavlink connection string (UDP, TCP, serial,BAUD): validation checked the syntax
     spec = load_mission(args.mission)
-    check_links(spec, args.mission)
     plan = plan_or_fail(spec, args.mission)
+    if plan.extras.get("planning", {}).get("completed") is False:
+        # real aircraft do not fly a plan that gives up at the time limit (an orbit that never
+        # captures a waypoint, say): say so before anything is opened
+        st = plan.extras["planning"]
+        got = f" (waypoints reached {st['waypoints_reached']})" if "waypoints_reached" in st else ""
+        raise InputError(
+            Problem(
+                args.mission,
+                0,
+                "mission",
+                f"the plan does not reach the mission's goal within duration_max_s{got}: "
+                "check skyform plan's output (a larger acceptance_radius_m or longer legs)",
+            )
+        )
     out = Path(args.out) if args.out else Path("out") / f"{spec.name}-fly"
     pc = ProfileConfig(
         rate_hz=args.rate,
@@ -213,9 +230,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         bridge = Bridge.from_mission(spec, cfg, tlog_path=tlog)
         bridge.start()
-    except (OSError, ValueError) as e:
-        raise InputError(Problem(args.mission, 0, "vehicles.link", str(e))) from None
+    except (OSError, ValueError, LinkError) as e:
+        at = next(
+            (f"vehicles.{i}.link" for i, v in enumerate(spec.vehicles) if v.link in str(e)),
+            "vehicles.link",
+        )
+        raise InputError(Problem(args.mission, 0, at, str(e))) from None
     logs: dict[str, Any] = {}
+    t0 = math.nan
     try:
         problems = preflight(bridge, spec, plan, args)
         if problems:
@@ -243,48 +265,67 @@ def run(args: argparse.Namespace) -> int:
             return EXIT_OK
         print(what, flush=True)
         try:
-            logs = _fly(bridge, plan, args)
+            logs, t0 = _fly(bridge, plan, args)
         except PrepareError as e:
             raise InputError(Problem(args.mission, 0, "", f"vehicles not ready: {e}")) from None
     except BaseException:
         bridge.close(loiter=bool(bridge.active()))
         raise
     bridge.close()
-    return _report(out, plan, logs, bridge)
+    return _report(out, plan, logs, bridge, t0, airspeed_is_eas=not args.tas)
 
 
-def _report(out: Path, plan: Any, logs: dict[str, Any], bridge: Any) -> int:
+def _rms(x: np.ndarray) -> float | None:
+    """RMS of the finite samples (None when there are none)."""
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x * x))) if x.size else None
+
+
+def _report(
+    out: Path, plan: Any, logs: dict[str, Any], bridge: Any, t0: float, airspeed_is_eas: bool
+) -> int:
     from mission.atomic import write_text
-    from mission.commands.replay import analyse
+    from mission.commands.replay import _table, analyse
     from mission.planfile import write_plan
     from mission.report import _setpoint_check
 
     write_plan(out / "plan.json", plan)
-    rep, _flight, verdict = analyse(str(out / "flight.tlog"), plan)
+    lost = {e.vehicle: e.t_s - t0 for e in bridge.losses()}
+    rep, _flight, verdict = analyse(
+        str(out / "flight.tlog"), plan, airspeed_is_eas=airspeed_is_eas, lost_at_s=lost
+    )
     rep["schema"] = "skyform.fly-report/1"
     setpoints = {}
     ok = verdict is None or verdict.ok
     for vp in plan.vehicles:
         good, bad, _worst, norm = _setpoint_check(vp.envelope, logs[vp.id].arrays())
         ok &= good
+        arr = logs[vp.id].arrays()
+        track_s = arr["t_s"] >= 0.0  # the tracker's errors over the plan (not the hold)
         setpoints[vp.id] = {
             "count": len(logs[vp.id].t_s),
+            "cross_rms_m": _rms(arr["cross_m"][track_s]),
+            "along_rms_m": _rms(arr["along_m"][track_s]),
             "admissible": good,
             "inadmissible": bad,
             "worst_normalised_margin": norm if math.isfinite(norm) else None,
         }
     rep["setpoints"] = setpoints
     rep["losses"] = [
-        {"vehicle": e.vehicle, "kind": e.kind, "reason": e.reason} for e in bridge.losses()
+        {"vehicle": e.vehicle, "kind": e.kind, "reason": e.reason, "t_s": lost[e.vehicle]}
+        for e in bridge.losses()
     ]
-    ok &= not rep["losses"]
-    rep["compliant"] = bool(ok)
+    rep["compliant"] = bool(ok)  # every flown sample and every setpoint inside the envelope
+    rep["complete"] = not rep["losses"]  # no vehicle left the formation
     write_text(out / "report.json", json.dumps(rep, indent=2, allow_nan=False) + "\n")
-    print(
-        f"fly: {'compliant' if ok else 'NOT compliant'}; wrote {out}/flight.tlog, plan.json, "
-        "report.json"
-    )
-    return EXIT_OK if ok else EXIT_VIOLATION
+    print(_table(rep))
+    for e in rep["losses"]:
+        print(f"fly: vehicle {e['vehicle']} lost at t = {e['t_s']:.1f} s: {e['reason']}")
+    verdict_s = "compliant" if ok else "NOT compliant"
+    if rep["losses"]:
+        verdict_s += f", {len(rep['losses'])} vehicle(s) lost"
+    print(f"fly: {verdict_s}; wrote {out}/flight.tlog, plan.json, report.json")
+    return EXIT_OK if ok and rep["complete"] else EXIT_VIOLATION
 
 
 def register(sub: Any) -> None:

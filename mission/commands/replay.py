@@ -24,6 +24,7 @@ import numpy as np
 
 from autopilot_bridge.replay import (
     Flight,
+    altitude_error,
     formation_error,
     load_flight,
     los_residual,
@@ -116,11 +117,21 @@ def _compliance(plan: Plan | None, flight: Flight, ids: dict[int, str]) -> Flown
     return FlownVerdict(results) if results else None
 
 
-def analyse(tlog: str, plan: Plan | None) -> tuple[dict[str, Any], Flight, Any]:
-    """The replay report (JSON-ready), the flight, and the compliance verdict (or None)."""
+def analyse(
+    tlog: str,
+    plan: Plan | None,
+    airspeed_is_eas: bool = False,
+    lost_at_s: dict[str, float] | None = None,
+) -> tuple[dict[str, Any], Flight, Any]:
+    """The replay report (JSON-ready), the flight, and the compliance verdict (or None).
+
+    ``airspeed_is_eas``: the log's VFR_HUD airspeeds are equivalent airspeeds (real ArduPlane),
+    converted to true airspeed with the ISA density before any check.  ``lost_at_s``: plan time
+    each lost vehicle left the formation (its pairs stop counting in the formation error).
+    """
     origin = dict(plan.origin) if plan is not None else None
     try:
-        flight = load_flight(tlog, origin, origin_source="plan")
+        flight = load_flight(tlog, origin, origin_source="plan", airspeed_is_eas=airspeed_is_eas)
     except TlogError as e:
         raise InputError(Problem(tlog, 0, "", f"byte {e.offset}: {e.reason}")) from None
     notes = list(flight.notes)
@@ -160,20 +171,40 @@ def analyse(tlog: str, plan: Plan | None) -> tuple[dict[str, Any], Flight, Any]:
         },
         "vehicles": [_vehicle_summary(flight, s, ids[s]) for s in sorted(flight.tracks)],
         "formation": None,
+        "altitude": None,
         "line_of_sight": None,
         "compliance": None,
         "notes": notes,
     }
     if plan is not None:
-        fe = formation_error(plan, flown)
+        lost = dict(lost_at_s or {})
+        fe = formation_error(plan, flown, lost_at_s=lost)
         if fe.pairs and fe.t_s.size:
+            late = fe.t_s >= fe.t_s[0] + 30.0
             rep["formation"] = {
                 "pairs": len(fe.pairs),
                 "rms_m": _f(fe.rms_total_m),
                 "max_abs_m": _f(fe.max_abs_m),
+                "rms_after_30s_m": _f(float(np.sqrt(np.mean(fe.rms_m[late] ** 2))))
+                if np.any(late)
+                else None,
+                "spacing_m": _f(_spacing(plan)),
                 "t_start_s": _f(fe.t_s[0]),
                 "t_end_s": _f(fe.t_s[-1]),
+                "lost": {k: _f(v) for k, v in sorted(lost.items())},
             }
+        alt = {}
+        for vp in plan.vehicles:
+            if vp.id in flown and len(flown[vp.id]):
+                ae = altitude_error(vp.track, flown[vp.id], until_s=lost.get(vp.id, math.inf))
+                if ae is not None:
+                    alt[vp.id] = {
+                        "rms_m": _f(ae.rms_m),
+                        "max_abs_m": _f(ae.max_abs_m),
+                        "level_max_abs_m": _f(ae.level_max_abs_m),
+                        "level_samples": ae.level_samples,
+                    }
+        rep["altitude"] = alt or None
         los = los_residual(plan, flown)
         if los is not None and los.angle_rad:
             rep["line_of_sight"] = {
@@ -193,6 +224,20 @@ def analyse(tlog: str, plan: Plan | None) -> tuple[dict[str, Any], Flight, Any]:
     return rep, flight, verdict
 
 
+def _spacing(plan: Plan) -> float:
+    """The formation's spacing: the smallest time-mean planned distance of any pair, m."""
+    best = math.inf
+    vs = plan.vehicles
+    for i, a in enumerate(vs):
+        for b in vs[i + 1 :]:
+            n = min(len(a.track.t_s), len(b.track.t_s))
+            d = np.hypot(
+                a.track.north_m[:n] - b.track.north_m[:n], a.track.east_m[:n] - b.track.east_m[:n]
+            )
+            best = min(best, float(np.mean(d)))
+    return best
+
+
 def _table(rep: dict[str, Any]) -> str:
     lines = [f"{rep['tlog']}: {rep['log']['records']} records, t = 0 at {rep['time_zero']}"]
     for v in rep["vehicles"]:
@@ -206,7 +251,13 @@ def _table(rep: dict[str, Any]) -> str:
         f = rep["formation"]
         lines.append(
             f"  formation: pairwise-distance RMS {f['rms_m']:.2f} m "
-            f"(max {f['max_abs_m']:.2f} m, {f['pairs']} pairs)"
+            f"(max {f['max_abs_m']:.2f} m, {f['pairs']} pairs; spacing {f['spacing_m']:.0f} m)"
+        )
+    for vid, a in (rep.get("altitude") or {}).items():
+        lvl = a["level_max_abs_m"]
+        lines.append(
+            f"  altitude {vid}: error RMS {a['rms_m']:.2f} m, max {a['max_abs_m']:.1f} m"
+            + (f", {lvl:.1f} m once level" if lvl is not None else "")
         )
     if rep["line_of_sight"]:
         los = rep["line_of_sight"]
@@ -236,7 +287,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             Problem("", 0, "--rate", f"must be >= 0 (0: as fast as possible), got {args.rate}")
         )
-    rep, flight, verdict = analyse(args.tlog, plan)
+    rep, flight, verdict = analyse(args.tlog, plan, airspeed_is_eas=args.eas)
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -278,6 +329,12 @@ def register(sub: Any) -> None:
     p.add_argument("--plan", metavar="PLAN", help="plan file the flight flew (skyform.plan/1)")
     p.add_argument("--out", metavar="DIR", help="write replay.json and replay.png here")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument(
+        "--eas",
+        action="store_true",
+        help="the log's airspeeds are equivalent airspeeds (real ArduPlane; skyform's SITL "
+        "sends true airspeed)",
+    )
     p.add_argument("--to", metavar="URL", help="re-stream to udpout:HOST:PORT")
     p.add_argument(
         "--rate",
