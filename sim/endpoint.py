@@ -15,12 +15,19 @@ inner loop within one service period), navigation runs at 10 Hz, telemetry is se
 
 Telemetry (default Hz, changeable by SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM): HEARTBEAT 1
 (fixed), SYS_STATUS 1, SYSTEM_TIME 1, GLOBAL_POSITION_INT 10, ATTITUDE 10, VFR_HUD 10,
-NAV_CONTROLLER_OUTPUT 2, POSITION_TARGET_GLOBAL_INT 2, WIND 1; NAMED_VALUE_INT SIG_UNSG /
-SIG_BAD / SIG_RPLY at 1 Hz when signing is on. Airspeeds on the wire are true airspeeds (the
-planner's quantity; at the altitudes flown the difference to EAS is a few percent). Requests
-handled here for every personality: SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510),
-REQUEST_MESSAGE (512), REQUEST_AUTOPILOT_CAPABILITIES (520), DO_SEND_BANNER (42428: also reports
-the signing counters), PARAM_REQUEST_READ / _LIST / PARAM_SET. Everything else goes to the
+NAV_CONTROLLER_OUTPUT 2, POSITION_TARGET_GLOBAL_INT 2, WIND 1, GPS_RAW_INT 1, and where the
+personality has them MISSION_CURRENT 1 and EKF_STATUS_REPORT 1; HOME_POSITION,
+EXTENDED_SYS_STATE and LOCAL_POSITION_NED on request; NAMED_VALUE_INT SIG_UNSG / SIG_BAD /
+SIG_RPLY at 1 Hz when signing is on. Airspeeds on the wire are true airspeeds (the planner's
+quantity; at the altitudes flown the difference to EAS is a few percent). Requests handled here
+for every personality: SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE
+(512), REQUEST_AUTOPILOT_CAPABILITIES (520), GET_HOME_POSITION (410), DO_SEND_BANNER (42428:
+also reports the signing counters), TIMESYNC, MAVFTP (every request NAKed: no files),
+PARAM_REQUEST_READ / _LIST / PARAM_SET, and the mission protocol where the personality stores
+missions (MISSION_REQUEST_LIST, MISSION_COUNT, MISSION_REQUEST_INT / MISSION_REQUEST,
+MISSION_ITEM_INT / MISSION_ITEM, MISSION_ACK, MISSION_CLEAR_ALL, MISSION_SET_CURRENT,
+MISSION_ITEM_REACHED), answered as ArduPilot does (item 0 is home, uploads are requested with
+MISSION_REQUEST). Everything else goes to the
 :class:`~sim.personality.Personality`; commands it does not know are answered UNSUPPORTED.
 
 Signing (MAVLink 2): with a 32-byte key, outgoing frames are signed and incoming frames must
@@ -36,12 +43,22 @@ from __future__ import annotations
 import hashlib
 import math
 import socket
+import struct
 import time
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim.personality import ACCEPTED, DENIED, FAILED, UNSUPPORTED, Command, Personality
+from sim.personality import (
+    ACCEPTED,
+    DENIED,
+    FAILED,
+    LOCATION_COMMANDS,
+    UNSUPPORTED,
+    Command,
+    MissionItem,
+    Personality,
+)
 from sim.vehicle import FlownState, JsbsimVehicle
 
 M = mavlink
@@ -55,12 +72,19 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 2.0,
     M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: 2.0,
     M.MAVLINK_MSG_ID_WIND: 1.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 0.0,
 }
 #: REQUEST_DATA_STREAM groups (ArduPilot's stream membership)
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (
         M.MAVLINK_MSG_ID_SYS_STATUS,
+        M.MAVLINK_MSG_ID_MISSION_CURRENT,
+        M.MAVLINK_MSG_ID_GPS_RAW_INT,
         M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
         M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT,
     ),
@@ -70,11 +94,24 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     ),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
     M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_VFR_HUD,),
-    M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_SYSTEM_TIME, M.MAVLINK_MSG_ID_WIND),
+    M.MAV_DATA_STREAM_EXTRA3: (
+        M.MAVLINK_MSG_ID_SYSTEM_TIME,
+        M.MAVLINK_MSG_ID_WIND,
+        M.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
+    ),
 }
 _MAX_DATAGRAM = 1200  # bytes of frames per datagram (well below a typical 1500-byte MTU)
 UNSIGNED_OK = frozenset({M.MAVLINK_MSG_ID_RADIO_STATUS})
 _SIGN_EPOCH = 1420070400  # 2015-01-01T00:00:00Z, the MAVLink signing epoch
+#: ArduPilot's mission upload: re-request an item after this much silence, give up after
+_MISSION_RETRY_S = 1.0
+_MISSION_TIMEOUT_S = 8.0
+_MISSION_MAX_ITEMS = 700  # about what ArduPilot's SITL storage holds
+#: MAVFTP: the NAK opcode, OpenFileRO, and the error codes we answer with
+_FTP_NAK, _FTP_OPEN_FILE_RO = 129, 4
+_FTP_ERR_UNKNOWN_COMMAND, _FTP_ERR_FILE_NOT_FOUND = 7, 10
+#: frames whose x/y are latitude/longitude (MISSION_ITEM carries those as float degrees)
+_GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 
 
 def parse_link(link: str) -> tuple[str, str, int]:
@@ -141,6 +178,18 @@ class _Sink:
 
     def write(self, buf: bytes) -> None:
         self._ep._send_raw(bytes(buf))
+
+
+@dataclass
+class _Upload:
+    """A mission upload in progress: expected count, the sender, items so far, times (sim s)
+    of the last progress and of the last MISSION_REQUEST."""
+
+    count: int
+    src: tuple[int, int]
+    progress_t: float
+    request_t: float
+    items: list[MissionItem] = field(default_factory=list)
 
 
 @dataclass
@@ -217,7 +266,9 @@ class MavlinkEndpoint:
         self._state: FlownState | None = None
         self._state_t = -1.0
         self._param_list: list[str] | None = None
+        self._param_index: dict[str, int] = {}
         self._param_queue: list[str] = []
+        self._mis_rx: _Upload | None = None  # a mission upload in progress
         self.rx_count = 0
         self.tx_count = 0  # frames sent
         self._batch: list[bytes] | None = None
@@ -328,6 +379,12 @@ class MavlinkEndpoint:
             if now + 1e-6 >= self._nav_next:
                 self._nav_next = max(self._nav_next + self._nav_period, now)
                 self.personality.update(self._fresh_state(now), now)
+                if self._peer is not None:
+                    for seq in self.personality.pop_reached():
+                        self.mav.mission_item_reached_send(seq)
+                    self._texts()
+                if self._mis_rx is not None:
+                    self._mission_upload_timer(now)
             if now + 1e-6 >= self._next_due or self._param_queue:
                 self._telemetry(now)
             self._flush()
@@ -404,12 +461,27 @@ class MavlinkEndpoint:
         elif t == "SET_MODE":
             if msg.target_system not in (0, self.sysid):
                 return
-            result = self.personality.set_mode_message(msg, now)  # type: ignore[attr-defined]
-            # ArduPilot acknowledges SET_MODE with COMMAND_ACK(command = 11, the message id)
-            self.mav.command_ack_send(
-                M.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
-            )
+            result = self.personality.set_mode_message(msg, now)
+            if result is not None:  # PX4-style COMMAND_ACK(command = 11, the message id)
+                self.mav.command_ack_send(
+                    M.MAVLINK_MSG_ID_SET_MODE,
+                    result,
+                    0,
+                    0,
+                    msg.get_srcSystem(),
+                    msg.get_srcComponent(),
+                )
             self._texts()
+        elif t == "FILE_TRANSFER_PROTOCOL":
+            if self._for_me(msg):
+                self._ftp_nak(msg)
+        elif t == "TIMESYNC":
+            if msg.tc1 == 0:  # a request: answer with our clock (ns), echoing theirs
+                self.mav.timesync_send(int(now * 1e9), msg.ts1)
+        elif t.startswith("MISSION_") and self.personality.supports_mission:
+            if self._for_me(msg):
+                self._mission_message(msg, now)
+                self._texts()
         elif t == "REQUEST_DATA_STREAM":
             if self._for_me(msg):
                 self._data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop, now)
@@ -417,7 +489,7 @@ class MavlinkEndpoint:
             if self._for_me(msg):
                 name = self._param_name(msg.param_id, msg.param_index)
                 if name is not None:
-                    self._send_param(name)
+                    self._send_param(name, by_name=msg.param_index < 0)
         elif t == "PARAM_REQUEST_LIST":
             if self._for_me(msg):
                 self._param_queue = list(self._params_sorted())
@@ -429,7 +501,7 @@ class MavlinkEndpoint:
                     pers.set_param(
                         name, pers.param_from_wire(name, msg.param_value, msg.param_type)
                     )
-                    self._send_param(name)
+                    self._send_param(name, by_name=True)
                     self._texts()
         else:
             if t in ("SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_GLOBAL_INT") and not self._for_me(
@@ -454,6 +526,9 @@ class MavlinkEndpoint:
             return ACCEPTED if self._send_one(int(p[0]), now) else FAILED
         if c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._send_one(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now)
+            return ACCEPTED
+        if c == M.MAV_CMD_GET_HOME_POSITION:  # the message first, then the ACK (as measured)
+            self._send_one(M.MAVLINK_MSG_ID_HOME_POSITION, now)
             return ACCEPTED
         if c == M.MAV_CMD_DO_SEND_BANNER:
             self._banner()
@@ -486,8 +561,10 @@ class MavlinkEndpoint:
 
     # --- parameters ------------------------------------------------------------------------
     def _params_sorted(self) -> list[str]:
+        """Parameter names in the personality's list order (cached with their indices)."""
         if self._param_list is None:
-            self._param_list = sorted(self.personality.params)
+            self._param_list = list(self.personality.param_names())
+            self._param_index = {n: i for i, n in enumerate(self._param_list)}
         return self._param_list
 
     def _param_name(self, pid: str, index: int) -> str | None:
@@ -496,7 +573,7 @@ class MavlinkEndpoint:
             return names[index] if index < len(names) else None
         return pid if pid in self.personality.params else None
 
-    def _send_param(self, name: str) -> None:
+    def _send_param(self, name: str, by_name: bool = False) -> None:
         names = self._params_sorted()
         p = self.personality
         self.mav.param_value_send(
@@ -504,8 +581,137 @@ class MavlinkEndpoint:
             p.param_wire_value(name),
             p.param_type(name),
             len(names),
-            names.index(name),
+            p.param_reply_index(self._param_index.get(name, 65535), by_name),
         )
+
+    def _ftp_nak(self, msg: mavlink.MAVLink_message) -> None:
+        """Refuse every MAVFTP request (we have no files): a NAK answers at once where silence
+        would make a client (MAVProxy's parameter download) wait for its timeout first."""
+        req = bytes(msg.payload[:12])
+        if len(req) < 12:
+            return
+        seq, session, opcode = struct.unpack_from("<HBB", req)
+        err = _FTP_ERR_FILE_NOT_FOUND if opcode == _FTP_OPEN_FILE_RO else _FTP_ERR_UNKNOWN_COMMAND
+        # header: seq + 1, session, NAK, size 1, the request's opcode, burst 0, pad, offset 0
+        hdr = struct.pack("<HBBBBBBI", (seq + 1) & 0xFFFF, session, _FTP_NAK, 1, opcode, 0, 0, 0)
+        payload = list(hdr + bytes([err])) + [0] * (251 - 13)
+        self.mav.file_transfer_protocol_send(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), payload
+        )
+
+    # --- mission protocol (ArduPilot's MissionItemProtocol_Waypoints) -----------------------
+    def _mission_message(self, msg: mavlink.MAVLink_message, now: float) -> None:
+        t = msg.get_type()
+        p = self.personality
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = getattr(msg, "mission_type", M.MAV_MISSION_TYPE_MISSION)
+        if t == "MISSION_REQUEST_LIST":
+            if mtype == M.MAV_MISSION_TYPE_MISSION:
+                self.mav.mission_count_send(src[0], src[1], p.mission_count(), mtype)
+            elif mtype in (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
+                self.mav.mission_count_send(src[0], src[1], 0, mtype)  # ours are always empty
+            else:
+                self._mission_ack(src, M.MAV_MISSION_UNSUPPORTED, mtype)
+        elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            # item 0 reads as home even while the store is empty (as ArduPilot answers)
+            n = max(1, p.mission_count())
+            if mtype != M.MAV_MISSION_TYPE_MISSION or not 0 <= msg.seq < n:
+                self._mission_ack(src, M.MAV_MISSION_INVALID_SEQUENCE, mtype)
+                return
+            self._send_item(p.mission_item(msg.seq), src, as_int=t == "MISSION_REQUEST_INT")
+        elif t == "MISSION_COUNT":
+            if mtype != M.MAV_MISSION_TYPE_MISSION:
+                self._mission_ack(src, M.MAV_MISSION_UNSUPPORTED, mtype)
+            elif msg.count > _MISSION_MAX_ITEMS:
+                self._mission_ack(src, M.MAV_MISSION_NO_SPACE, mtype)
+            elif msg.count == 0:
+                ok = p.mission_clear(now)
+                self._mission_ack(src, M.MAV_MISSION_ACCEPTED if ok else M.MAV_MISSION_ERROR)
+            else:
+                self._mis_rx = _Upload(int(msg.count), src, now, now)
+                # ArduPilot asks with the float MISSION_REQUEST; clients answer either way
+                self.mav.mission_request_send(src[0], src[1], 0, mtype)
+        elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._mission_item_in(msg, src, now, is_int=t == "MISSION_ITEM_INT")
+        elif t == "MISSION_CLEAR_ALL":
+            if mtype in (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_ALL):
+                ok = p.mission_clear(now)
+                self._mission_ack(src, M.MAV_MISSION_ACCEPTED if ok else M.MAV_MISSION_ERROR, mtype)
+            else:
+                self._mission_ack(src, M.MAV_MISSION_ACCEPTED, mtype)
+        elif t == "MISSION_SET_CURRENT":
+            # answered with MISSION_CURRENT (no MISSION_ACK), as ArduPilot does
+            p.mission_set_current(int(msg.seq), now)
+            self._send_one(M.MAVLINK_MSG_ID_MISSION_CURRENT, now)
+
+    def _mission_item_in(
+        self, msg: mavlink.MAVLink_message, src: tuple[int, int], now: float, is_int: bool
+    ) -> None:
+        p = self.personality
+        if is_int or msg.command not in LOCATION_COMMANDS or msg.frame not in _GLOBAL_FRAMES:
+            x, y = int(msg.x), int(msg.y)
+        else:  # MISSION_ITEM carries degrees as floats
+            x, y = round(msg.x * 1e7), round(msg.y * 1e7)
+        item = MissionItem(
+            int(msg.seq),
+            int(msg.frame),
+            int(msg.command),
+            int(msg.current),
+            int(msg.autocontinue),
+            (float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)),
+            x,
+            y,
+            float(msg.z),
+        )
+        rx = self._mis_rx
+        if rx is None:
+            if item.current in (2, 3):  # a guided "go there" / altitude change request
+                self._mission_ack(src, p.mission_guided_item(item, now))
+            return
+        items = rx.items
+        if item.seq != len(items):
+            if item.seq < len(items):  # a duplicate: ask again for the one we need
+                self.mav.mission_request_send(src[0], src[1], len(items), 0)
+            else:
+                self._mission_ack(src, M.MAV_MISSION_INVALID_SEQUENCE)
+            return
+        items.append(item)
+        rx.progress_t = rx.request_t = now
+        if len(items) < rx.count:
+            self.mav.mission_request_send(src[0], src[1], len(items), 0)
+            return
+        self._mis_rx = None
+        p.mission_replace(items, now)
+        self._mission_ack(src, M.MAV_MISSION_ACCEPTED)
+
+    def _mission_upload_timer(self, now: float) -> None:
+        """Re-request the next item after a silence; cancel a stalled upload."""
+        rx = self._mis_rx
+        assert rx is not None
+        if now - rx.progress_t > _MISSION_TIMEOUT_S:
+            self._mis_rx = None
+            self._mission_ack(rx.src, M.MAV_MISSION_OPERATION_CANCELLED)
+        elif now - rx.request_t > _MISSION_RETRY_S and self._peer is not None:
+            self.mav.mission_request_send(rx.src[0], rx.src[1], len(rx.items), 0)
+            rx.request_t = now
+
+    def _mission_ack(self, src: tuple[int, int], result: int, mtype: int = 0) -> None:
+        self.mav.mission_ack_send(src[0], src[1], result, mtype)
+
+    def _send_item(self, it: MissionItem, src: tuple[int, int], as_int: bool) -> None:
+        p1, p2, p3, p4 = it.params
+        if as_int:
+            self.mav.mission_item_int_send(
+                src[0], src[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
+                p1, p2, p3, p4, it.x, it.y, it.z, 0,
+            )  # fmt: skip
+        else:
+            positional = it.command in LOCATION_COMMANDS and it.frame in _GLOBAL_FRAMES
+            x, y = (it.x * 1e-7, it.y * 1e-7) if positional else (float(it.x), float(it.y))
+            self.mav.mission_item_send(
+                src[0], src[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
+                p1, p2, p3, p4, x, y, it.z, 0,
+            )  # fmt: skip
 
     # --- telemetry -------------------------------------------------------------------------
     def _texts(self) -> None:
@@ -561,15 +767,78 @@ class MavlinkEndpoint:
             mav.heartbeat_send(M.MAV_TYPE_FIXED_WING, p.autopilot, base, custom, status)
             return True
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            caps = (
-                M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-                | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+            av = p.autopilot_version()
+            mav.autopilot_version_send(
+                av.capabilities,
+                av.flight_sw_version,
+                0,
+                0,
+                0,
+                av.flight_custom_version,
+                bytes(8),
+                bytes(8),
+                0,
+                0,
+                0,
+                av.uid2,
             )
-            mav.autopilot_version_send(caps, 0, 0, 0, 0, bytes(8), bytes(8), bytes(8), 0, 0, 0)
+            return True
+        if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
+            lat, lon, alt = p.home
+            # home is the mission origin, so its local x, y, z are 0; ArduPilot sends q as NaN
+            # (no approach orientation), so do we
+            mav.home_position_send(
+                round(lat * 1e7),
+                round(lon * 1e7),
+                round(alt * 1000),
+                0.0,
+                0.0,
+                0.0,
+                [math.nan] * 4,
+                0.0,
+                0.0,
+                0.0,
+                int(now * 1e6),
+            )
+            return True
+        if mid == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            mav.extended_sys_state_send(M.MAV_VTOL_STATE_UNDEFINED, M.MAV_LANDED_STATE_IN_AIR)
+            return True
+        if mid == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+            if not p.supports_mission:
+                return False
+            ms = p.mission_status()
+            mav.mission_current_send(ms.seq, ms.total, ms.state, ms.in_mission_mode)
+            return True
+        if mid == M.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
+            if not p.sends_ekf_status:
+                return False
+            # attitude, velocity, relative/absolute horizontal and absolute vertical position,
+            # predicted positions: the real ArduPlane SITL's 831 in flight, small variances
+            mav.ekf_status_report_send(831, 0.02, 0.02, 0.01, 0.01, 0.0, 0.0)
             return True
         s = self._fresh_state(now)
+        if mid == M.MAVLINK_MSG_ID_GPS_RAW_INT:
+            # what ArduPilot's simulated GPS reports (fix, eph/epv, 10 satellites, accuracies)
+            mav.gps_raw_int_send(
+                int(now * 1e6),
+                p.gps_fix_type,
+                round(s.lat_deg * 1e7),
+                round(s.lon_deg * 1e7),
+                round(s.alt_m * 1000),
+                121,
+                200,
+                min(65535, round(s.groundspeed_mps * 100)),
+                round(math.degrees(s.course_rad) * 100) % 36000,
+                10,
+                round(s.alt_m * 1000),
+                300,
+                300,
+                0,
+                0,
+                0,
+            )
+            return True
         if mid == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             vn = s.groundspeed_mps * math.cos(s.course_rad)
             ve = s.groundspeed_mps * math.sin(s.course_rad)
@@ -598,37 +867,36 @@ class MavlinkEndpoint:
                 s.climb_rate_mps,
             )
         elif mid == M.MAVLINK_MSG_ID_SYS_STATUS:
-            sensors = (
-                M.MAV_SYS_STATUS_SENSOR_3D_GYRO
-                | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-                | M.MAV_SYS_STATUS_SENSOR_GPS
-            )
+            present, enabled, health = p.sys_status_sensors()
             drop = self.signing.rejected
             mav.sys_status_send(
-                sensors, sensors, sensors, 100, 12600, -1, 100, 0, min(drop, 65535), 0, 0, 0, 0
+                present, enabled, health, 100, 12600, -1, 100, 0, min(drop, 65535), 0, 0, 0, 0
             )
         elif mid == M.MAVLINK_MSG_ID_SYSTEM_TIME:
             mav.system_time_send(int((self._t0_unix + now) * 1e6), tb)
         elif mid == M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT:
             n = p.nav()
+            if n is None:  # e.g. ArduPlane in MANUAL: nothing to report (REQUEST still ACKed)
+                return True
             mav.nav_controller_output_send(
                 math.degrees(n.nav_roll_rad),
                 math.degrees(n.nav_pitch_rad),
-                round(math.degrees(n.nav_bearing_rad)),
-                round(math.degrees(n.target_bearing_rad)),
-                min(int(n.wp_dist_m), 65535),
+                _i16(_wrap_deg(math.degrees(n.nav_bearing_rad))),
+                _i16(_wrap_deg(math.degrees(n.target_bearing_rad))),
+                max(0, min(int(n.wp_dist_m), 65535)),
                 n.alt_error_m,
-                n.aspd_error_mps,
-                0.0,
+                n.aspd_error_mps * p.aspd_error_scale,
+                n.xtrack_error_m,
             )
         elif mid == M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT:
             n = p.nav()
-            mask = 0b0000_1101_1111_1000  # position + altitude only
+            if n is None:
+                return True
+            # ArduPilot's mask (position + altitude, AMSL in MAV_FRAME_GLOBAL)
+            mask = 0xFDF8
             mav.position_target_global_int_send(
                 tb,
-                M.MAV_FRAME_GLOBAL_INT,
+                M.MAV_FRAME_GLOBAL,
                 mask,
                 round(n.target_lat_deg * 1e7),
                 round(n.target_lon_deg * 1e7),
@@ -674,3 +942,8 @@ class MavlinkEndpoint:
 
 def _i16(x: float) -> int:
     return max(-32768, min(32767, round(x)))
+
+
+def _wrap_deg(a: float) -> float:
+    """Degrees in [-180, 180), as ArduPilot reports bearings."""
+    return (a + 180.0) % 360.0 - 180.0

@@ -99,8 +99,13 @@ def command_int(
 
 
 def set_mode(c: mavutil.mavfile, mode: int) -> int | None:
-    c.mav.set_mode_send(SYSID, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
-    return ack(c, mavutil.mavlink.MAVLINK_MSG_ID_SET_MODE)
+    """DO_SET_MODE (acknowledged); ArduPlane 4.7 changes mode on SET_MODE but never ACKs it."""
+    return command_long(
+        c,
+        mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+        mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        mode,
+    )
 
 
 def send_roll(c: mavutil.mavfile, roll_rad: float, type_mask: int = 198) -> None:

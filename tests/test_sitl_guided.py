@@ -60,11 +60,13 @@ def test_guided_roll_and_speed_turn_rate_airspeed_altitude():
         assert command_int(c, M.MAV_CMD_GUIDED_CHANGE_HEADING, 1, 90, 2) == M.MAV_RESULT_FAILED
         assert set_mode(c, 15) == M.MAV_RESULT_ACCEPTED
         # ArduPlane 4.6+: outside AIRSPEED_MIN..MAX -> FAILED; a speed type other than airspeed
-        # -> DENIED; unknown command -> UNSUPPORTED
+        # -> DENIED; unknown command -> UNSUPPORTED; flight termination without an advanced
+        # failsafe -> FAILED (what the real ArduPlane 4.7 SITL answers)
         assert command_long(c, M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 60, 0) == M.MAV_RESULT_FAILED
         assert command_long(c, M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 25, 0) == M.MAV_RESULT_FAILED
         assert command_long(c, M.MAV_CMD_GUIDED_CHANGE_SPEED, 1, 42, 0) == M.MAV_RESULT_DENIED
-        assert command_long(c, M.MAV_CMD_DO_FLIGHTTERMINATION, 1) == M.MAV_RESULT_UNSUPPORTED
+        assert command_long(c, M.MAV_CMD_DO_FLIGHTTERMINATION, 1) == M.MAV_RESULT_FAILED
+        assert command_long(c, 31000) == M.MAV_RESULT_UNSUPPORTED
         assert command_long(c, M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 42, 0) == M.MAV_RESULT_ACCEPTED
         v_c, omega_c = 42.0, math.radians(3.0)
         phi = math.atan(v_c * omega_c / G)
@@ -98,7 +100,7 @@ def test_expired_roll_override_returns_to_loiter():
         assert st["roll_override"] is True
         msgs = _fly(c, 1.0, None, None, ("ATTITUDE",), fleet=fleet)
         assert any(m.roll < math.radians(-20) for m in msgs)
-        # stop streaming: after GUIDED_TIMEOUT (3 s) the override lapses and the plane loiters
+        # stop streaming: after 3 s (hard-coded in ArduPlane) the override lapses and it loiters
         # clockwise about the guided point (entry position)
         msgs = _fly(
             c, 90.0, None, None, ("ATTITUDE", "GLOBAL_POSITION_INT", "NAV_CONTROLLER_OUTPUT"), fleet
@@ -164,12 +166,13 @@ def test_set_message_interval_changes_rate_and_params():
         c.mav.param_request_list_send(SYSID, 1)
         names = set()
         t_end = time.time() + 3
+        # ArduPlane 4.7's names (MAV_SYSID, not SYSID_THISMAV; no GUIDED_TIMEOUT parameter)
         want = {
             "AIRSPEED_MIN",
             "AIRSPEED_MAX",
             "ROLL_LIMIT_DEG",
-            "GUIDED_TIMEOUT",
-            "SYSID_THISMAV",
+            "RTL_ALTITUDE",
+            "MAV_SYSID",
             "FS_GCS_ENABL",
         }
         while time.time() < t_end and not want <= names:
@@ -205,6 +208,9 @@ def test_reposition_and_heading():
 
 
 def test_guided_change_altitude_with_climb_rate():
+    """ArduPlane clamps its interim altitude target to the *current* altitude +- p3 * dt every
+    update (ModeGuided::update_target_altitude), so a climb rate p3 > 0 barely climbs; p3 = 0
+    (read as 1000 m/s) climbs at the aircraft's best and holds the target."""
     with served_fleet(one_vehicle_spec(), speedup=10.0) as fleet:
         c = connect(fleet)
         rel = M.MAV_FRAME_GLOBAL_RELATIVE_ALT
@@ -212,15 +218,22 @@ def test_guided_change_altitude_with_climb_rate():
         assert set_mode(c, 15) == 0
         assert command_int(c, M.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0, 0, 2, z=0, frame=rel) == 2
         assert command_int(c, M.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0, 0, 2, z=350, frame=rel) == 0
-        gpi = []
-        t_end = time.time() + 30.0
-        while time.time() < t_end and (
-            len(gpi) < 2 or gpi[-1].time_boot_ms - gpi[0].time_boot_ms < 50_000
-        ):
-            gpi += _fly(c, 2.0, None, None, ("GLOBAL_POSITION_INT",), fleet)
-        t = np.array([m.time_boot_ms for m in gpi]) / 1000.0 - gpi[0].time_boot_ms / 1000.0
-        h = np.array([m.relative_alt for m in gpi]) / 1000.0
+
+        def climb(sim_s: float) -> tuple[np.ndarray, np.ndarray]:
+            gpi = []
+            t_end = time.time() + 30.0
+            while time.time() < t_end and (
+                len(gpi) < 2 or gpi[-1].time_boot_ms - gpi[0].time_boot_ms < sim_s * 1000
+            ):
+                gpi += _fly(c, 2.0, None, None, ("GLOBAL_POSITION_INT",), fleet)
+            t = np.array([m.time_boot_ms for m in gpi]) / 1000.0 - gpi[0].time_boot_ms / 1000.0
+            return t, np.array([m.relative_alt for m in gpi]) / 1000.0
+
+        t, h = climb(20.0)
+        assert h[-1] - h[0] < 5.0, h[-1] - h[0]  # p3 = 2 m/s: barely moves, as ArduPlane does
+        assert command_int(c, M.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0, 0, 0, z=350, frame=rel) == 0
+        t, h = climb(50.0)
         climbing = (t > 3.0) & (h < 340.0)
         rate = np.polyfit(t[climbing], h[climbing], 1)[0]
-        assert abs(rate - 2.0) < 0.3, rate  # p3: climb at 2 m/s, not at the maximum
+        assert rate > 1.5, rate  # p3 = 0: at the aircraft's best climb rate
         assert abs(h[-1] - 350.0) < 3.0, h[-1]  # then held
