@@ -7,6 +7,8 @@ c172p 853 kg, 16.17 m^2, CLmax 1.47 -> 24.0 m/s; J3Cub 439 kg, 16.58 m^2, CLmax 
 pa28 898 kg, 14.86 m^2, CLmax 1.91 -> 22.5 m/s.  The other limits are conservative operating
 choices for formation work (ArduPlane's default roll limit LIM_ROLL_CD is 45 deg; we keep 35-40
 deg), documented per entry. ``skyform envelope AIRFRAME`` re-derives them by flying the model.
+``ardupilot_plane`` (ArduPilot SITL's built-in ``plane``) is measured instead, by flying the real
+autopilot (sim/measure_arduplane.py -> sim/data/arduplane_plane.json).
 """
 
 from __future__ import annotations
@@ -107,6 +109,49 @@ AIRFRAMES: dict[str, Airframe] = {
         cruise_mps=18.0,
         source="skyform JSBSim model sim/aircraft/skywalker_x8 (Gryte et al. 2018 aerodynamics): "
         "static alpha sweep and inner-loop turn flights",
+    ),
+    # ArduPilot SITL's built-in "plane" (2 kg, SIM_Plane physics) flown by the real autopilot
+    # (ArduPlane V4.7.0-dev, plane.parm): every limit below comes from
+    # sim/data/arduplane_plane.json, written by sim/measure_arduplane.py from the autopilot's own
+    # telemetry (method in its docstring); tests/test_airframe_ardupilot_plane.py checks this
+    # entry against that file.
+    # Airspeeds: the autopilot speaks EAS (airspeed sensor, GUIDED_CHANGE_SPEED, AIRSPEED_MIN/MAX),
+    # the planner TAS.  Measured EAS are converted with the ISA density at 600 m AMSL (the
+    # missions' height over the 510 m home: TAS = 1.029 EAS), where a TAS limit is the stricter
+    # one; the bridge converts back (ProfileConfig.airspeed_is_eas).
+    # The JSBSim model sim/aircraft/ardupilot_plane reproduces the same physics for our SITL.
+    "ardupilot_plane": Airframe(
+        "ardupilot_plane",
+        Envelope(
+            # highest of 5 power-off slow-downs, 7.14-7.24 m/s EAS (mean 7.18): 7.24 EAS = 7.45
+            # TAS at 600 m, rounded up.  Elevator-limited (full up elevator at alpha ~6 deg, long
+            # before the wing's CLmax), i.e. the minimum steady 1-g flight speed
+            v_stall_mps=7.5,
+            # 1.6 Vs, and 11.7 m/s EAS at 600 m: above AIRSPEED_MIN 10 EAS up to ~3.5 km AMSL;
+            # TECS held 12 (and 10) m/s EAS level, and 45 deg turns at 12 m/s EAS
+            v_min_mps=12.0,
+            # 27.2 m/s EAS at 600 m (<= AIRSPEED_MAX 30 EAS at any altitude above sea level);
+            # TECS held 30 EAS at 89 % throttle, full throttle gives 31.9 EAS level
+            v_max_mps=28.0,
+            # 20 deg inside ROLL_LIMIT_DEG 65; held within 0.6 m of altitude at 12-29 m/s (55 and
+            # 60 deg were held too from 16 m/s EAS up).  The aircraft slips in turns (SIM_Plane's
+            # yaw damping on unit inertia): at 45 deg of bank it turns like a coordinated 36 deg
+            bank_max_rad=_deg(45.0),
+            # measured 125.2 m at 28 m/s EAS (29.2 TAS, above v_max) and 45 deg, rounded up to 5 m
+            # (the coordinated formula would say 80 m: the slip makes it 1.44x wider)
+            r_min_m=130.0,
+            # TECS speed steps (p3 = 0) achieved 0.53-0.95 m/s^2 mean (10-90 %), 1.1-1.9 peak
+            accel_max_mps2=0.4,
+            # rolling into 45 deg (~92 deg/s roll rate) the turn rate changed at >= 0.50 rad/s^2
+            turn_accel_max_rps2=0.15,
+            stall_margin=1.2,
+            # GUIDED_CHANGE_ALTITUDE +-50 m at cruise: 3.9-4.0 m/s mean, 4.8 peak (TECS_CLMB_MAX 5)
+            climb_rate_max_mps=3.0,
+        ),
+        cruise_mps=22.0,  # AIRSPEED_CRUISE (22 TAS = 21.4 EAS at 600 m)
+        source="ArduPilot SITL plane (ArduPlane V4.7.0-dev) flown by the real autopilot: "
+        "sim/data/arduplane_plane.json by sim/measure_arduplane.py (power-off slow-downs, "
+        "GUIDED level turns, TECS speed/altitude steps, roll steps); EAS -> TAS at 600 m AMSL",
     ),
 }
 

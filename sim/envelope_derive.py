@@ -43,12 +43,10 @@ rename). Regenerate with
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -58,6 +56,7 @@ import numpy as np
 
 from planner.airframes import AIRFRAMES
 from planner.envelope import G0_MPS2, Envelope
+from sim.atomic import write_text
 
 FT_M = 0.3048
 LBS_N = 4.4482216152605
@@ -611,21 +610,7 @@ def write_cache(
         "jsbsim_version": _jsbsim_version(),
         "airframes": {k: merged[k].to_dict() for k in sorted(merged)},
     }
-    text = json.dumps(doc, indent=2, sort_keys=False) + "\n"
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; the cache is ordinary project data
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    return p
+    return write_text(p, json.dumps(doc, indent=2, sort_keys=False) + "\n")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
