@@ -451,22 +451,32 @@ class ArduPlaneGuided(AutopilotProfile):
         out: list[str] = []
         vmin = p.get("AIRSPEED_MIN", p.get("ARSPD_FBW_MIN"))
         vmax = p.get("AIRSPEED_MAX", p.get("ARSPD_FBW_MAX"))
-        alt = self.ctx.frame.alt_m
+        # the EAS of the envelope's true airspeeds where the aircraft flies now (the origin's
+        # altitude, where EAS is the highest of the mission's, if no position comes)
+        end = time.monotonic() + min(timeout_s, 2.0)
+        while not self.ctx.tracker.ready and time.monotonic() < end:
+            time.sleep(0.02)
+        alt = self.ctx.tracker.alt_amsl()
+        is_eas = self.ctx.config.airspeed_is_eas
 
         def eas(v: float) -> float:
-            return tas_to_eas(v, alt) if self.ctx.config.airspeed_is_eas else v
+            return tas_to_eas(v, alt) if is_eas else v
+
+        def said(name: str, v: float) -> str:
+            extra = f" ({eas(v):.1f} m/s EAS at {alt:.0f} m)" if is_eas else ""
+            return f"envelope {name} {v:g} m/s{extra}"
 
         if vmin is None or vmax is None:
             out.append("autopilot did not report AIRSPEED_MIN/AIRSPEED_MAX")
         else:
             if eas(env.v_min_mps) < vmin - 1e-6:
                 out.append(
-                    f"envelope v_min {env.v_min_mps:g} m/s is below the autopilot's "
+                    f"{said('v_min', env.v_min_mps)} is below the autopilot's "
                     f"AIRSPEED_MIN {vmin:g} m/s: slow setpoints would be refused"
                 )
             if eas(env.v_max_mps) > vmax + 1e-6:
                 out.append(
-                    f"envelope v_max {env.v_max_mps:g} m/s is above the autopilot's "
+                    f"{said('v_max', env.v_max_mps)} is above the autopilot's "
                     f"AIRSPEED_MAX {vmax:g} m/s: fast setpoints would be refused"
                 )
         roll = p.get("ROLL_LIMIT_DEG")

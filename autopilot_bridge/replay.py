@@ -28,7 +28,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot_bridge.link import open_transport
-from autopilot_bridge.telemetry import TelemetryTracker, mode_name
+from autopilot_bridge.telemetry import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    TelemetryTracker,
+    mode_name,
+)
 from autopilot_bridge.tlog import TlogStats, read_tlog
 from planner.frames import LocalFrame
 from planner.plan import Plan, Track
@@ -121,7 +125,7 @@ def load_flight(
     path: str | os.PathLike[str],
     origin: Mapping[str, float] | None = None,
     origin_source: str = "given",
-    airspeed_is_eas: bool = False,
+    airspeed_is_eas: bool | None = None,
     gap_s: float = 1.0,
 ) -> Flight:
     """Rebuild every vehicle's flown track from a tlog (see the module docstring).
@@ -131,7 +135,9 @@ def load_flight(
         origin: {'lat_deg', 'lon_deg', 'alt_m'} of the local frame (the plan's); None: taken
             from HOME_POSITION / GPS_GLOBAL_ORIGIN, else the first position fix.
         origin_source: label recorded when ``origin`` is given.
-        airspeed_is_eas: the vehicles reported VFR_HUD airspeed as EAS (real ArduPlane).
+        airspeed_is_eas: the vehicles reported VFR_HUD airspeed as EAS; None (default): each
+            vehicle's HEARTBEAT says (ArduPilot reports EAS, the real one and skyform's SITL;
+            other autopilots true airspeed).
         gap_s: a position gap longer than this (vehicle time) is reported.
 
     Raises:
@@ -166,10 +172,12 @@ def load_flight(
             continue
         tr = trackers.get(sysid)
         if tr is None:
-            tr = trackers[sysid] = TelemetryTracker(sysid, frame, airspeed_is_eas)
+            tr = trackers[sysid] = TelemetryTracker(sysid, frame, bool(airspeed_is_eas))
             rows[sysid], modes[sysid], seen[sysid] = [], [], set()
         seen[sysid].add(mt)
         if mt == "HEARTBEAT" and m.get_srcComponent() == 1:
+            if airspeed_is_eas is None:  # converted when read, so the first one decides
+                tr.airspeed_is_eas = m.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
             old = tr.hb
             tr.update(m, r.t_s)
             if old is None or old.custom_mode != m.custom_mode:

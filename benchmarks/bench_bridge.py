@@ -141,7 +141,7 @@ def run_case(n: int, rate_hz: float, seconds: float) -> dict[str, float]:
     # keep-alive at the 5 Hz floor: the planner itself streams at rate_hz (a keep-alive at the
     # planner's own rate would race it and double the traffic)
     cfg = BridgeConfig(
-        profile_config=ProfileConfig(rate_hz=5.0, airspeed_is_eas=False),
+        profile_config=ProfileConfig(rate_hz=5.0),
         failsafe=FailsafeConfig(planner_timeout_s=5.0, telemetry_timeout_s=5.0),
     )
     b = Bridge(specs, ORIGIN, cfg).start()

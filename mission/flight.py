@@ -308,8 +308,9 @@ def fly_sim(
     pc = ProfileConfig(
         rate_hz=max(5.0, min(50.0, opt.control_hz)),
         telemetry_hz=max(10.0, opt.control_hz),
-        # the skyform SITL reports and takes true airspeed (sim/endpoint.py)
-        airspeed_is_eas=False,
+        # the skyform SITL speaks equivalent airspeed, as ArduPlane does (PX4: the bridge
+        # keeps true airspeed for that profile)
+        airspeed_is_eas=True,
         time_scale=opt.speedup if paced else 1.0,
         prepare_timeout_s=opt.prepare_timeout_s,
     )

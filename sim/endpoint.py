@@ -18,8 +18,8 @@ Telemetry (default Hz, changeable by SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM)
 NAV_CONTROLLER_OUTPUT 2, POSITION_TARGET_GLOBAL_INT 2, WIND 1, GPS_RAW_INT 1, and where the
 personality has them MISSION_CURRENT 1 and EKF_STATUS_REPORT 1; HOME_POSITION,
 EXTENDED_SYS_STATE and LOCAL_POSITION_NED on request; NAMED_VALUE_INT SIG_UNSG / SIG_BAD /
-SIG_RPLY at 1 Hz when signing is on. Airspeeds on the wire are true airspeeds (the planner's
-quantity; at the altitudes flown the difference to EAS is a few percent). Requests handled here
+SIG_RPLY at 1 Hz when signing is on. Airspeeds on the wire are what the personality reports
+(ArduPlane: equivalent airspeed, as its airspeed sensor; PX4: true airspeed). Requests handled here
 for every personality: SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE
 (512), REQUEST_AUTOPILOT_CAPABILITIES (520), GET_HOME_POSITION (410), DO_SEND_BANNER (42428:
 also reports the signing counters), TIMESYNC, MAVFTP (every request NAKed: no files),
@@ -859,7 +859,7 @@ class MavlinkEndpoint:
             mav.attitude_send(tb, s.roll_rad, s.pitch_rad, yaw, pr, qr, rr)
         elif mid == M.MAVLINK_MSG_ID_VFR_HUD:
             mav.vfr_hud_send(
-                s.airspeed_mps,
+                p.reported_airspeed(s),
                 s.groundspeed_mps,
                 round(math.degrees(s.heading_rad)) % 360,
                 round(s.throttle_norm * 100),

@@ -39,6 +39,7 @@ from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from planner.atmosphere import eas_to_tas, tas_to_eas
 from planner.envelope import Envelope
 from sim.arduplane_params import load_table
 from sim.vehicle import FlownState, JsbsimVehicle
@@ -395,6 +396,10 @@ class Personality:
         altitude); the MAV_MISSION_RESULT to acknowledge."""
         return mavlink.MAV_MISSION_UNSUPPORTED
 
+    def reported_airspeed(self, s: FlownState) -> float:
+        """The airspeed VFR_HUD carries, m/s (true airspeed unless the autopilot says else)."""
+        return s.airspeed_mps
+
     def text(self, severity: int, msg: str) -> None:
         """Queue a STATUSTEXT."""
         self._texts.append((severity, msg[:50]))
@@ -581,13 +586,16 @@ class ArduPlane(Personality):
         # can fly; default to a circle the envelope allows.
         loiter = max(60.0, round(1.2 * envelope.r_min_m))
         # the mission's vehicle, not ArduPilot's small trainer: AIRSPEED_MIN/MAX are INT16 on
-        # the real autopilot, so round outwards (an envelope speed must stay commandable)
+        # the real autopilot, so round outwards (an envelope speed must stay commandable); all
+        # three are equivalent airspeeds, as on the real one (the envelope's true airspeeds at
+        # the starting altitude, where EAS is the lower)
+        alt0 = vehicle.state().alt_m
         self.params.update(
             {
                 "MAV_SYSID": float(sysid),
-                "AIRSPEED_MIN": float(math.floor(envelope.v_min_mps)),
-                "AIRSPEED_MAX": float(math.ceil(envelope.v_max_mps)),
-                "AIRSPEED_CRUISE": float(cruise_mps),
+                "AIRSPEED_MIN": float(math.floor(tas_to_eas(envelope.v_min_mps, alt0))),
+                "AIRSPEED_MAX": float(math.ceil(tas_to_eas(envelope.v_max_mps, alt0))),
+                "AIRSPEED_CRUISE": round(tas_to_eas(cruise_mps, alt0), 2),
                 "ROLL_LIMIT_DEG": float(round(bank_deg, 3)),
                 "PTCH_LIM_MAX_DEG": 15.0,
                 "PTCH_LIM_MIN_DEG": -15.0,
@@ -615,7 +623,7 @@ class ArduPlane(Personality):
         self._guided_radius = self._loiter_rad
         self._guided_ccw = False
         self._reset_guided_state()
-        self._speed_c = self.vehicle.targets["airspeed_mps"]
+        self._speed_c = self._eas(float(self.vehicle.targets["airspeed_mps"]))
         # GCS failsafe: the last HEARTBEAT from MAV_GCS_SYSID (boot counts as one: ArduPlane
         # 4.7 fails safe FS_LONG_TIMEOUT after boot when no GCS ever spoke)
         self._last_gcs_hb = 0.0
@@ -771,7 +779,7 @@ class ArduPlane(Personality):
         self._hold_roll = st.roll_rad
         self._hold_course = st.course_rad
         self._nav_alt = st.alt_m
-        self._speed_c = self.vehicle.targets["airspeed_mps"]
+        self._speed_c = self._eas(float(self.vehicle.targets["airspeed_mps"]))
         self._center = (st.north_m, st.east_m)
         self._radius = self._loiter_rad
         self._ccw = self.params["WP_LOITER_RAD"] < 0
@@ -871,7 +879,9 @@ class ArduPlane(Personality):
         if arm:
             if not self.armed:
                 self.armed = True
-                self.vehicle.set_targets(airspeed_mps=self._speed_c, altitude_m=self._hold_alt)
+                self.vehicle.set_targets(
+                    airspeed_mps=self._tas(self._speed_c), altitude_m=self._hold_alt
+                )
                 self.text(mavlink.MAV_SEVERITY_INFO, "Arming motors")
             return ACCEPTED
         if not self.armed:
@@ -1037,6 +1047,23 @@ class ArduPlane(Personality):
             self._forced_thr, self._forced_thr_t = float(msg.thrust), now
 
     # --- navigation ------------------------------------------------------------------------
+    # --- airspeed: ArduPlane speaks equivalent airspeed, the JSBSim inner loop true ------------
+    def _alt_now(self) -> float:
+        st = self.last_state
+        return st.alt_m if st is not None else self.home[2]
+
+    def _tas(self, eas_mps: float) -> float:
+        """An EAS target (params, commands) as the true airspeed the inner loop holds, m/s."""
+        return eas_to_tas(float(eas_mps), self._alt_now())
+
+    def _eas(self, tas_mps: float) -> float:
+        """A true airspeed as the EAS ArduPlane compares and reports, m/s."""
+        return tas_to_eas(float(tas_mps), self._alt_now())
+
+    def reported_airspeed(self, s: FlownState) -> float:
+        """EAS, as ArduPlane's airspeed sensor reports it (VFR_HUD)."""
+        return tas_to_eas(s.airspeed_mps, s.alt_m)
+
     def update(self, s: FlownState, now: float) -> None:
         """One navigation step of the current mode, then the navigation report."""
         self.last_state = s
@@ -1049,16 +1076,18 @@ class ArduPlane(Personality):
         v.bank_limit_rad = lim
         speed = self._airspeed_target(s, now)
         if self.mode in self._LEVEL:
-            v.set_targets(roll_rad=0.0, airspeed_mps=self.params["AIRSPEED_CRUISE"])
+            v.set_targets(roll_rad=0.0, airspeed_mps=self._tas(self.params["AIRSPEED_CRUISE"]))
             v.set_targets(altitude_m=self._hold_alt)
         elif self.mode == ACRO:  # attitude locked at entry (ACRO_LOCKING), sticks centred
             v.set_targets(roll_rad=max(-lim, min(lim, self._hold_roll)))
-            v.set_targets(airspeed_mps=self.params["AIRSPEED_CRUISE"], altitude_m=self._hold_alt)
+            v.set_targets(
+                airspeed_mps=self._tas(self.params["AIRSPEED_CRUISE"]), altitude_m=self._hold_alt
+            )
         elif self.mode == CIRCLE:  # constant bank for WP_LOITER_RAD
             r = self.params["WP_LOITER_RAD"]
             phi = math.atan(s.airspeed_mps**2 / (G * max(1.0, abs(r))))
             phi = -phi if r < 0 else phi
-            v.set_targets(roll_rad=max(-lim, min(phi, lim)), airspeed_mps=speed)
+            v.set_targets(roll_rad=max(-lim, min(phi, lim)), airspeed_mps=self._tas(speed))
             v.set_targets(altitude_m=self._hold_alt)
         elif self.mode == AUTO:
             circle, point = self._auto(s, now, lim, speed)
@@ -1067,12 +1096,12 @@ class ArduPlane(Personality):
         elif self.mode == AVOID_ADSB:  # no traffic to avoid: ModeGuided's loiter
             circle = (self._guided_center, self._guided_radius)
             nav.target_bearing_rad = self.guidance.loiter(s, *circle, self._guided_ccw, lim)
-            v.set_targets(airspeed_mps=speed, altitude_m=self._guided_alt)
+            v.set_targets(airspeed_mps=self._tas(speed), altitude_m=self._guided_alt)
         elif self.mode == TAKEOFF and self._climbing:
             # wings nearly level on the entry course (LEVEL_ROLL_LIMIT), as the climb-out does
             lvl = math.radians(self.params["LEVEL_ROLL_LIMIT"])
             self.guidance.course(s, self._hold_course, lvl)
-            v.set_targets(airspeed_mps=speed, altitude_m=self._nav_alt)
+            v.set_targets(airspeed_mps=self._tas(speed), altitude_m=self._nav_alt)
             if s.alt_m >= self._nav_alt - 1.0:
                 self._climbing, self._center = False, (s.north_m, s.east_m)
                 self.text(
@@ -1084,11 +1113,11 @@ class ArduPlane(Personality):
             point = (0.0, 0.0)  # fly home first, descending to AUTOLAND_WP_ALT
             nav.target_bearing_rad = math.atan2(-s.east_m, -s.north_m)
             self.guidance.course(s, nav.target_bearing_rad, lim)
-            v.set_targets(airspeed_mps=speed, altitude_m=self._nav_alt)
+            v.set_targets(airspeed_mps=self._tas(speed), altitude_m=self._nav_alt)
         else:  # LOITER, RTL, TAKEOFF at altitude, AUTOLAND at home, LOITER_ALT_QLAND
             circle = (self._center, self._radius)
             nav.target_bearing_rad = self.guidance.loiter(s, *circle, self._ccw, lim)
-            v.set_targets(airspeed_mps=speed, altitude_m=self._nav_alt)
+            v.set_targets(airspeed_mps=self._tas(speed), altitude_m=self._nav_alt)
         if not self.armed:  # forced disarm in the air: motor off, glide at the sink limit
             v.set_targets(throttle_norm=0.0, altitude_m=s.alt_m - 30.0)
         self._report(s, circle, point)
@@ -1105,7 +1134,7 @@ class ArduPlane(Personality):
         nav.nav_pitch_rad = s.pitch_rad
         nav.nav_bearing_rad = s.course_rad
         nav.alt_error_m = float(t["altitude_m"]) - s.alt_m
-        nav.aspd_error_mps = float(t["airspeed_mps"]) - s.airspeed_mps
+        nav.aspd_error_mps = self._eas(float(t["airspeed_mps"])) - self._eas(s.airspeed_mps)
         nav.xtrack_error_m = 0.0
         target = point if circle is None else circle[0]
         if target is not None:
@@ -1151,7 +1180,7 @@ class ArduPlane(Personality):
         min_gs = self.params["MIN_GROUNDSPEED"]
         if min_gs > 0 and self.mode in self._AUTO_THROTTLE and self.mode != CIRCLE:
             gs_fwd = s.groundspeed_mps * math.cos(s.course_rad - s.heading_rad)
-            want = max(want, s.airspeed_mps + (min_gs - gs_fwd))
+            want = max(want, self._eas(s.airspeed_mps + (min_gs - gs_fwd)))
         return min(want, self.params["AIRSPEED_MAX"])
 
     def _guided(
@@ -1183,7 +1212,7 @@ class ArduPlane(Personality):
         ):
             v.set_targets(throttle_norm=max(0.0, min(1.0, self._forced_thr)))
         else:
-            v.set_targets(airspeed_mps=speed)
+            v.set_targets(airspeed_mps=self._tas(speed))
         # altitude (ModeGuided::update_target_altitude): a GUIDED_CHANGE_ALTITUDE target is
         # approached through an interim target clamped to the *current* altitude +- rate * dt,
         # dt the autopilot's own update period, not ours: with rate = p3 > 0 the interim
@@ -1415,7 +1444,7 @@ class ArduPlane(Personality):
         nav = self.nav_report
         it = self.mission_items[self._m_nav - 1]  # type: ignore[operator]
         n, e, alt = self._m_target
-        v.set_targets(airspeed_mps=speed, altitude_m=alt)
+        v.set_targets(airspeed_mps=self._tas(speed), altitude_m=alt)
         dn, de = n - s.north_m, e - s.east_m
         d = math.hypot(dn, de)
         c = it.command

@@ -85,7 +85,7 @@ def bridge_config(
 ) -> BridgeConfig:
     return BridgeConfig(
         profile=profile,
-        profile_config=ProfileConfig(time_scale=speedup, airspeed_is_eas=False),
+        profile_config=ProfileConfig(time_scale=speedup),
         failsafe=FailsafeConfig(**fs),
         vehicle_clock=clock,
     )

@@ -150,7 +150,7 @@ def test_lockstep_vehicle_clock_failsafe_follows_simulation_time():
     spec = mission(1)
     fleet = Fleet(spec)
     cfg = BridgeConfig(
-        profile_config=ProfileConfig(airspeed_is_eas=False), vehicle_clock=lambda: fleet.time_s
+        profile_config=ProfileConfig(), vehicle_clock=lambda: fleet.time_s
     )
     b = Bridge.from_mission(spec, cfg)
     free = threading.Event()

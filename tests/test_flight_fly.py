@@ -2,8 +2,8 @@
 
 The SITL fleet (sim.fleet.Fleet, JSBSim + ArduPlane personality, real UDP) plays the real
 vehicles: it runs in a thread at real time, serving the mission's connection strings, and the
-real CLI (``python -m mission fly``) talks to it.  The skyform SITL speaks true airspeed, hence
-``--tas`` (a real ArduPlane speaks EAS, the default).
+real CLI (``python -m mission fly``) talks to it.  The skyform SITL speaks equivalent airspeed
+like a real ArduPlane, so ``fly`` runs with its defaults (no ``--tas``).
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ def test_fly_refuses_with_one_line_per_problem(tmp_path: Path) -> None:
 
     # vehicle d is absent
     with sitl(mission, only=["a", "b", "c"], setup=tamper):
-        r = _fly(str(mission), "--confirm", "--tas", "--timeout", "3", "--out", str(tmp_path / "o"))
+        r = _fly(str(mission), "--confirm", "--timeout", "3", "--out", str(tmp_path / "o"))
     assert r.returncode == 2, r.stdout + r.stderr
     lines = [s for s in r.stderr.splitlines() if s.strip()]
     assert "Traceback" not in r.stderr
@@ -100,7 +100,7 @@ def test_fly_checks_then_flies_a_sitl_fleet(tmp_path: Path) -> None:
     mission = _mission(tmp_path)
     out = tmp_path / "flight"
     with sitl(mission) as fleet:
-        dry = _fly(str(mission), "--tas", "--timeout", "5")
+        dry = _fly(str(mission), "--timeout", "5")
         assert dry.returncode == 0, dry.stdout + dry.stderr
         assert "checks passed; nothing was commanded" in dry.stdout
         assert "switch to the guided mode and fly" in dry.stdout
@@ -108,7 +108,6 @@ def test_fly_checks_then_flies_a_sitl_fleet(tmp_path: Path) -> None:
         r = _fly(
             str(mission),
             "--confirm",
-            "--tas",
             "--timeout",
             "5",
             "--duration",

@@ -193,11 +193,11 @@ def test_fly_over_a_serial_radio(tmp_path):
         m = _one_vehicle_mission(tmp_path / "fly.yaml", f"{radio.device},57600")
         assert parse_connection(f"{radio.device},57600").kind == "serial"
         with sitl(sitl_mission):
-            r = _cli("fly", str(m), "--tas")
+            r = _cli("fly", str(m))
             assert r.returncode == 0, r.stdout + r.stderr
             assert "checks passed" in r.stdout
             out = tmp_path / "out"
-            r = _cli("fly", str(m), "--tas", "--confirm", "--duration", "8", "--out", str(out))
+            r = _cli("fly", str(m), "--confirm", "--duration", "8", "--out", str(out))
             assert r.returncode == 0, r.stdout + r.stderr
         rep = json.loads((out / "report.json").read_text())
         assert rep["compliant"] and rep["complete"]

@@ -173,6 +173,7 @@ def test_gcs_failsafe_action_table(fleet, mode, action, after):
 
 def test_do_change_speed_groundspeed_and_throttle(fleet):
     p = _plane(fleet)
+    cruise = p.params["AIRSPEED_CRUISE"]  # the mission's 40 m/s TAS as EAS
     p.set_mode(GUIDED, 0.0)
     cmd = Command(178, (1, 50, -1, 0), 0, 0, 0, -1, False)
     assert p.command(cmd, 0.0) == 0 and p.params["MIN_GROUNDSPEED"] == 50
@@ -180,7 +181,7 @@ def test_do_change_speed_groundspeed_and_throttle(fleet):
     assert fleet.vehicles[0].vehicle.state().groundspeed_mps > 47.0  # undershoot raised it
     cmd = Command(178, (2, 0, 60, 0), 0, 0, 0, -1, False)
     assert p.command(cmd, 30.0) == 0 and p.params["TRIM_THROTTLE"] == 60
-    assert p.params["AIRSPEED_CRUISE"] == 40.0  # never written
+    assert p.params["AIRSPEED_CRUISE"] == cruise  # never written
 
 
 def test_integer_parameters_truncate_within_their_type(fleet):

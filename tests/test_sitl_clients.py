@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import os
 import re
 import shutil
@@ -26,10 +27,13 @@ from pathlib import Path
 
 import pytest
 
+from planner.atmosphere import tas_to_eas
 from tests._sitl import mavutil
 
 M = mavutil.mavlink
 ORIGIN = (46.9125, 7.4990, 510.0)
+#: the c172p's v_min 30 m/s TAS as the EAS ArduPlane holds (INT16: rounded down) at 810 m
+AIRSPEED_MIN_EAS = math.floor(tas_to_eas(30.0, 810.0))
 MISSION = """\
 name: clients
 origin: {{lat_deg: {lat}, lon_deg: {lon}, alt_m: {alt}}}
@@ -168,7 +172,8 @@ def test_mavproxy_drives_skyform_sitl(sitl, tmp_path: Path) -> None:
         mp.run("arm throttle", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
         mp.expect(r"\bARMED", start=len(mp.lines) - 5)
         m = mp.run("param show AIRSPEED_MIN", r"AIRSPEED_MIN\s+(\S+)")
-        assert float(m.group(1)) == 30.0  # the c172p's envelope, not ArduPilot's trainer
+        # the c172p's envelope (not ArduPilot's trainer), as EAS at its 810 m AMSL
+        assert float(m.group(1)) == AIRSPEED_MIN_EAS
         mp.run("wp list", r"Requesting 1 waypoints")
         m = mp.expect(r"^16 0 ([-\d.]+) ([-\d.]+) ([-\d.]+) .*cur=0 auto=1")
         assert [round(float(x), 4) for x in m.groups()] == [46.9125, 7.499, 510.0]  # home
@@ -191,7 +196,8 @@ def test_mavproxy_drives_skyform_sitl(sitl, tmp_path: Path) -> None:
     assert hb[-1].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and hb[-1].custom_mode == 15
     assert {h.custom_mode for h in hb} >= {5, 12, 15}  # FBWA at start, LOITER, GUIDED
     pv = [v for v in seen["PARAM_VALUE"] if v.param_id == "AIRSPEED_MIN"]
-    assert pv and pv[-1].param_type == M.MAV_PARAM_TYPE_INT16 and pv[-1].param_value == 30
+    assert pv and pv[-1].param_type == M.MAV_PARAM_TYPE_INT16
+    assert pv[-1].param_value == AIRSPEED_MIN_EAS
     assert seen["MISSION_COUNT"][-1].count == 1
     tgt = seen["POSITION_TARGET_GLOBAL_INT"][-1]  # the guided point and its altitude
     assert (round(tgt.lat_int * 1e-7, 4), round(tgt.lon_int * 1e-7, 4)) == (46.92, 7.5)
@@ -247,6 +253,7 @@ def test_mavsdk_sees_home_gps_and_armable(sitl) -> None:
     assert abs(home.absolute_altitude_m - ORIGIN[2]) < 0.1  # type: ignore[attr-defined]
     assert gps.num_satellites >= 6 and int(gps.fix_type) >= 3, gps  # type: ignore[attr-defined]
     types = got["types"]
-    assert types["AIRSPEED_MIN int"] == 30 and types["AIRSPEED_CRUISE float"] == 40.0, types
+    assert types["AIRSPEED_MIN int"] == AIRSPEED_MIN_EAS, types
+    assert types["AIRSPEED_CRUISE float"] == pytest.approx(tas_to_eas(40.0, 810.0), abs=0.01)
     assert "WRONG_TYPE" in str(types["AIRSPEED_MIN float"]), types
     assert re.search(r"vehicle a: mode FBWA, rx [1-9]", _stop(proc))

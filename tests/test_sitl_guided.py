@@ -8,6 +8,7 @@ import time
 import numpy as np
 from pymavlink import mavutil
 
+from planner.atmosphere import tas_to_eas
 from tests._sitl import (
     SYSID,
     command_int,
@@ -157,7 +158,9 @@ def test_set_message_interval_changes_rate_and_params():
         # parameters: read, set with effect on range checks
         c.mav.param_request_read_send(SYSID, 1, b"AIRSPEED_MAX", -1)
         pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
-        assert pv is not None and pv.param_id == "AIRSPEED_MAX" and pv.param_value == 55.0
+        # equivalent airspeed, as ArduPlane's: the envelope's 55 m/s TAS at 800 m, rounded up
+        want_max = math.ceil(tas_to_eas(55.0, 800.0))
+        assert pv is not None and pv.param_id == "AIRSPEED_MAX" and pv.param_value == want_max
         c.mav.param_set_send(SYSID, 1, b"AIRSPEED_MAX", 60.0, M.MAV_PARAM_TYPE_REAL32)
         pv = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
         assert pv is not None and pv.param_value == 60.0

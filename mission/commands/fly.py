@@ -377,7 +377,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--tas",
         action="store_true",
-        help="the autopilot reports and takes true airspeed (the skyform SITL); default: "
-        "equivalent airspeed, as ArduPlane",
+        help="the autopilot reports and takes true airspeed; default: equivalent airspeed, as "
+        "ArduPlane (the real one and skyform's SITL)",
     )
     p.set_defaults(func=run)

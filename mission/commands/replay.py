@@ -120,13 +120,14 @@ def _compliance(plan: Plan | None, flight: Flight, ids: dict[int, str]) -> Flown
 def analyse(
     tlog: str,
     plan: Plan | None,
-    airspeed_is_eas: bool = False,
+    airspeed_is_eas: bool | None = None,
     lost_at_s: dict[str, float] | None = None,
 ) -> tuple[dict[str, Any], Flight, Any]:
     """The replay report (JSON-ready), the flight, and the compliance verdict (or None).
 
-    ``airspeed_is_eas``: the log's VFR_HUD airspeeds are equivalent airspeeds (real ArduPlane),
-    converted to true airspeed with the ISA density before any check.  ``lost_at_s``: plan time
+    ``airspeed_is_eas``: the log's VFR_HUD airspeeds are equivalent airspeeds, converted to true
+    airspeed with the ISA density before any check; None: as each vehicle's HEARTBEAT says
+    (ArduPilot, real or skyform's SITL, reports EAS).  ``lost_at_s``: plan time
     each lost vehicle left the formation (its pairs stop counting in the formation error).
     """
     origin = dict(plan.origin) if plan is not None else None
@@ -287,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             Problem("", 0, "--rate", f"must be >= 0 (0: as fast as possible), got {args.rate}")
         )
-    rep, flight, verdict = analyse(args.tlog, plan, airspeed_is_eas=args.eas)
+    rep, flight, verdict = analyse(args.tlog, plan, airspeed_is_eas=args.airspeed)
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -329,11 +330,21 @@ def register(sub: Any) -> None:
     p.add_argument("--plan", metavar="PLAN", help="plan file the flight flew (skyform.plan/1)")
     p.add_argument("--out", metavar="DIR", help="write replay.json and replay.png here")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument(
+    kind = p.add_mutually_exclusive_group()
+    kind.add_argument(
         "--eas",
-        action="store_true",
-        help="the log's airspeeds are equivalent airspeeds (real ArduPlane; skyform's SITL "
-        "sends true airspeed)",
+        dest="airspeed",
+        action="store_const",
+        const=True,
+        help="the log's airspeeds are equivalent airspeeds (default: ArduPilot vehicles, real "
+        "or skyform's SITL, report EAS; others true airspeed)",
+    )
+    kind.add_argument(
+        "--tas",
+        dest="airspeed",
+        action="store_const",
+        const=False,
+        help="the log's airspeeds are true airspeeds",
     )
     p.add_argument("--to", metavar="URL", help="re-stream to udpout:HOST:PORT")
     p.add_argument(
