@@ -11,7 +11,8 @@ compare it with our own SITL (:mod:`sim.personality`).
 * :class:`ArduPlaneSitl`: one process in its own temporary folder (it writes ``eeprom.bin``,
   ``logs/`` and ``terrain/`` into its working directory), loopback only, with a free instance
   number ``-I N`` (ArduPilot binds TCP 5760..5763 + 10 N and panics when one is taken; this
-  retries with another N).  SERIAL0 goes where the caller says (``udpclient`` to a bridge or
+  retries with another N; N < 256, because ArduPilot keeps it in 8 bits: ``-I 376`` binds
+  instance 120's ports).  SERIAL0 goes where the caller says (``udpclient`` to a bridge or
   relay, or a TCP server); SERIAL1 is the harness's own MAVLink channel
   (:attr:`ArduPlaneSitl.control`), used to get airborne and to record what the autopilot
   reports whatever happens to SERIAL0 (a cut link, for instance).
@@ -182,7 +183,8 @@ class ArduPlaneSitl:
             defaults.append(str(extra))
         last = ""
         for _attempt in range(8):
-            n = random.randint(20, 400)
+            # ArduPilot keeps the instance in 8 bits: -I 376 binds instance 120's ports
+            n = random.randint(20, 255)
             if not _instance_free(n):
                 continue
             self.instance = n

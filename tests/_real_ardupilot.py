@@ -246,6 +246,10 @@ def fly_formation(
         flight.mission.write_text(yaml.safe_dump(mission, sort_keys=False))
         cmd = [sys.executable, "-m", "mission", "fly", str(flight.mission), "--confirm"]
         cmd += ["--out", str(flight.out), *fly_args]
+        for v in fleet:  # an autopilot that died (a panic, an abort) is the harness's news
+            if not v.alive():
+                tail = (v.workdir / "arduplane.out").read_text(errors="replace")[-600:]
+                raise RuntimeError(f"arduplane sysid {v.sysid} exited before fly: {tail}")
         t_start = time.time()
         cpu0 = _children_cpu_s()
         ap0 = sum(_proc_cpu_s(v.proc.pid) for v in fleet if v.proc is not None)
@@ -269,6 +273,10 @@ def fly_formation(
             if cutter is not None:
                 cutter.cancel()
         flight.wall_s = time.time() - t_start
+        for v in fleet:
+            if not v.alive():
+                tail = (v.workdir / "arduplane.out").read_text(errors="replace")[-600:]
+                flight.stderr += f"\n[harness] arduplane sysid {v.sysid} exited: {tail}"
         flight.returncode = proc.returncode
         flight.cpu_s = _children_cpu_s() - cpu0
         flight.autopilot_cpu_s = (
