@@ -21,6 +21,7 @@ heartbeats and runs the failsafe (:mod:`autopilot_bridge.failsafe`).
 from __future__ import annotations
 
 import contextlib
+import gc
 import logging
 import math
 import sys
@@ -75,6 +76,11 @@ class BridgeConfig:
             that clock (positions by their GLOBAL_POSITION_INT.time_boot_ms, which must share
             it, as the skyform SITL's do), so a paused or slow simulation never looks like a
             lost link; ``time_scale`` then only paces streaming.
+        freeze_gc: move every object alive at :meth:`Bridge.start` into the cyclic garbage
+            collector's permanent generation (:func:`gc.freeze`).  Its full passes otherwise
+            walk the whole interpreter (numpy, scipy, pymavlink's dialect, the plan) and stall
+            the hub thread 20-50 ms every few seconds at 100 vehicles x 20 Hz: the p99 latency
+            misses of issue 5.  Frozen objects are still freed by reference counting.
     """
 
     profile: str = "ardupilot"
@@ -85,6 +91,7 @@ class BridgeConfig:
     tick_period_s: float = 0.005
     switch_interval_s: float | None = 0.0002
     vehicle_clock: Callable[[], float] | None = None
+    freeze_gc: bool = True
 
 
 @dataclass
@@ -239,6 +246,8 @@ class Bridge:
         if si is not None and si < sys.getswitchinterval():
             self._old_switch = sys.getswitchinterval()
             sys.setswitchinterval(si)
+        if cfg.freeze_gc:
+            gc.freeze()
         self.hub.start()
         self._started = True
         return self
