@@ -9,12 +9,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from _cli import run_cli
 
 from planner.envelope import Envelope
 from planner.frames import LocalFrame
@@ -159,15 +157,7 @@ def test_mission_validation_resolves_derived_airframes(
         resolve_airframe("no_such_airframe")
 
 
-def _cli(*args: str, **env: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "mission", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        env={**os.environ, **env},
-        timeout=120,
-    )
+_cli = run_cli
 
 
 def test_cli_envelope_json() -> None:

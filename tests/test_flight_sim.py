@@ -10,11 +10,11 @@ import dataclasses
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli import run_cli
 
 from mission.flight import FlightOptions, fly_sim
 from mission.report import build_report, write_report
@@ -27,13 +27,7 @@ FORMATION = ROOT / "examples" / "formation_c172p_4.yaml"
 
 
 def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "mission", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
+    return run_cli(*args, timeout=timeout, cwd=None)
 
 
 @pytest.fixture(scope="module")

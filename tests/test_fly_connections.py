@@ -15,11 +15,11 @@ import os
 import select
 import socket
 import subprocess
-import sys
 import threading
 from pathlib import Path
 
 import pytest
+from _cli import run_cli
 
 from autopilot_bridge.connection import parse_connection
 
@@ -101,13 +101,7 @@ mission:
 
 
 def _cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "mission", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
+    return run_cli(*args, timeout=timeout, cwd=None)
 
 
 def test_validate_names_the_field_of_a_bad_link(tmp_path):

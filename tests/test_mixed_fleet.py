@@ -4,12 +4,11 @@ member's envelope; members without a common speed are rejected naming them."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli import run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -31,14 +30,7 @@ X8 = airframe("skywalker_x8").envelope
 C172 = airframe("c172p").envelope
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "mission", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=120,
-    )
+_cli = run_cli
 
 
 def test_default_airframes_bands_and_their_intersection() -> None:
