@@ -41,6 +41,7 @@ Rejected frames are counted as ``unsigned``, ``forged`` (bad signature) or ``rep
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import socket
 import struct
@@ -58,10 +59,18 @@ from sim.personality import (
     Command,
     MissionItem,
     Personality,
+    as_int,
+    finite,
 )
 from sim.vehicle import FlownState, JsbsimVehicle
 
 M = mavlink
+log = logging.getLogger(__name__)
+#: a ``udpout`` vehicle's telemetry peer changes only after it has been silent (no valid frame)
+#: this long, simulation s, and another sender has sent a valid frame
+PEER_SILENCE_S = 3.0
+#: largest altitude (m, any frame) a command or mission item may carry
+_MAX_ALT_M = 100_000.0
 #: messages the endpoint can stream, with default rates (Hz)
 DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
@@ -112,6 +121,15 @@ _FTP_NAK, _FTP_OPEN_FILE_RO = 129, 4
 _FTP_ERR_UNKNOWN_COMMAND, _FTP_ERR_FILE_NOT_FOUND = 7, 10
 #: frames whose x/y are latitude/longitude (MISSION_ITEM carries those as float degrees)
 _GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
+
+
+def reset_parser(mav: mavlink.MAVLink) -> None:
+    """Forget a pymavlink parser's partial frame (UDP: every datagram is parsed on its own, so
+    one datagram's garbage never swallows the next one's frames). Signing state is kept."""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
 
 
 def parse_link(link: str) -> tuple[str, str, int]:
@@ -227,14 +245,20 @@ class MavlinkEndpoint:
         self.sysid = sysid
         self.link = link
         kind, host, port = parse_link(link)
+        # no SO_REUSEADDR: on Linux it lets a second SITL bind the same UDP port and take the
+        # traffic; a port in use must be an error naming it
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        if kind == "udpout":
-            self._sock.bind((host, port))
-            self._peer: tuple[str, int] | None = None
-        else:
-            self._sock.bind((host if host != "0.0.0.0" else "", 0))
-            self._peer = (host, port)
+        try:
+            if kind == "udpout":
+                self._sock.bind((host, port))
+                self._peer: tuple[str, int] | None = None
+            else:
+                self._sock.bind((host if host != "0.0.0.0" else "", 0))
+                self._peer = (host, port)
+        except OSError as e:
+            self._sock.close()
+            where = f"udp {host}:{port}" if kind == "udpout" else f"udp {host} (any port)"
+            raise OSError(e.errno, f"cannot bind {where}: {e.strerror or e}") from None
         self._sock.setblocking(False)
         self.listen_address = self._sock.getsockname()
         self.kind = kind
@@ -271,6 +295,15 @@ class MavlinkEndpoint:
         self._mis_rx: _Upload | None = None  # a mission upload in progress
         self.rx_count = 0
         self.tx_count = 0  # frames sent
+        self.rx_datagrams = 0
+        self.rx_bytes = 0
+        self.bad_count = 0  # unparseable data (bad CRC, unknown id, truncated, junk)
+        self.invalid_count = 0  # valid frames refused: a field NaN, infinite or out of range
+        self.error_count = 0  # unexpected exceptions while handling a message (a bug)
+        self.last_error = ""
+        self.peer_changes = 0
+        self._peer_heard_s = -math.inf  # sim time of the peer's last valid frame
+        self._reply_to: tuple[str, int] | None = None
         self._batch: list[bytes] | None = None
         self._batch_len = 0
         self.closed = False
@@ -278,7 +311,7 @@ class MavlinkEndpoint:
 
     # --- transport -------------------------------------------------------------------------------
     def _send_raw(self, buf: bytes) -> None:
-        if self._peer is None:
+        if self._peer is None and self._reply_to is None:
             return
         self.tx_count += 1
         if self._batch is not None:
@@ -292,8 +325,9 @@ class MavlinkEndpoint:
         self._sendto(buf)
 
     def _sendto(self, data: bytes) -> None:
+        dest = self._reply_to or self._peer
         try:
-            self._sock.sendto(data, self._peer)  # type: ignore[arg-type]
+            self._sock.sendto(data, dest)  # type: ignore[arg-type]
         except OSError:
             pass  # peer gone (ICMP unreachable): keep flying, like a radio link
 
@@ -405,23 +439,72 @@ class MavlinkEndpoint:
                 return
             except OSError:
                 return
-            frames = self._frames(data)
-            if self.key is not None:
-                frames = [f for f in frames if self._signing_ok(f)]
-            # Only an authenticated sender may become the peer: otherwise an unsigned injector
-            # could redirect a signed vehicle's telemetry to itself.
-            if frames:
-                self._peer = addr
-            for fr in frames:
-                try:
-                    msgs = self.mav.parse_buffer(fr) or []
-                except mavlink.MAVError:
-                    continue
-                for msg in msgs:
-                    if msg.get_type() == "BAD_DATA":
-                        continue
-                    self.rx_count += 1
-                    self._handle(msg, now)
+            self.rx_datagrams += 1
+            self.rx_bytes += len(data)
+            try:
+                self._datagram(data, addr, now)
+            except Exception as e:  # last resort: a message must never stop the aircraft
+                self.error_count += 1
+                self.last_error = f"{type(e).__name__}: {e}"
+                log.warning(
+                    "sysid %d: internal error on a message: %s", self.sysid, self.last_error
+                )
+            finally:
+                self._reply_to = None
+
+    def _parse(self, data: bytes) -> list[mavlink.MAVLink_message]:
+        """The valid (CRC-correct, known, signature-checked) messages of one datagram, parsed
+        with a fresh parser state; garbage is counted in ``bad_count``."""
+        mav = self.mav
+        reset_parser(mav)
+        try:
+            msgs = mav.parse_buffer(data) or []
+        except Exception:  # pymavlink raises MAVError (and worse) for some garbage
+            self.bad_count += 1
+            msgs = []
+        finally:
+            reset_parser(mav)  # a truncated last frame dies with its datagram
+        good = []
+        for m in msgs:
+            if m.get_type() == "BAD_DATA":
+                self.bad_count += 1
+            else:
+                good.append(m)
+        return good
+
+    def _note_sender(self, addr: tuple[str, int], now: float) -> None:
+        """Telemetry peer policy (udpout: the vehicle learns its peer). The first sender of a
+        valid frame becomes the peer; another sender takes over only after the peer has been
+        silent for :data:`PEER_SILENCE_S` (a GCS restarted on a new port). Garbage never
+        counts. A udpin vehicle's configured peer never changes."""
+        if self.kind != "udpout":
+            return
+        if addr != self._peer and (self._peer is None or now - self._peer_heard_s > PEER_SILENCE_S):
+            if self._peer is not None:
+                self.peer_changes += 1
+            self._peer = addr
+        if addr == self._peer:
+            self._peer_heard_s = now
+
+    def _datagram(self, data: bytes, addr: tuple[str, int], now: float) -> None:
+        if self.key is not None:
+            # only authenticated frames reach the parser (and may make their sender the peer)
+            data = b"".join(f for f in self._frames(data) if self._signing_ok(f))
+            if not data:
+                return
+        msgs = self._parse(data)
+        if not msgs:
+            return
+        self._note_sender(addr, now)
+        if addr != self._peer:  # answer a non-peer sender itself; telemetry stays with the peer
+            self._flush()
+            self._reply_to = addr
+        for msg in msgs:
+            self.rx_count += 1
+            self._handle(msg, now)
+        if self._reply_to is not None:
+            self._flush()
+            self._reply_to = None
 
     def _for_me(self, msg: mavlink.MAVLink_message) -> bool:
         ts = getattr(msg, "target_system", 0)
@@ -498,9 +581,12 @@ class MavlinkEndpoint:
                 name = msg.param_id
                 pers = self.personality
                 if name in pers.params:
-                    pers.set_param(
-                        name, pers.param_from_wire(name, msg.param_value, msg.param_type)
-                    )
+                    raw = msg.param_value
+                    value = pers.param_from_wire(name, raw, msg.param_type) if finite(raw) else raw
+                    if finite(raw) and pers.param_ok(name, value):
+                        pers.set_param(name, value)
+                    else:  # NaN, inf or out of range: unchanged, and the answer says so
+                        self.invalid_count += 1
                     self._send_param(name, by_name=True)
                     self._texts()
         else:
@@ -513,17 +599,24 @@ class MavlinkEndpoint:
 
     def _command(self, cmd: Command, now: float) -> int:
         c, p = cmd.command, cmd.params
+        if c in (M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_GET_MESSAGE_INTERVAL):
+            mid = as_int(p[0], 0, 2**24 - 1)
+            if mid is None or (c == M.MAV_CMD_SET_MESSAGE_INTERVAL and not finite(p[1])):
+                return DENIED  # a NaN interval must not stop (or flood) a stream
         if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return self._set_interval(int(p[0]), p[1], now)
+            return self._set_interval(mid, p[1], now)
         if c == M.MAV_CMD_GET_MESSAGE_INTERVAL:
-            sch = self._sched.get(int(p[0]))
-            if sch is None and int(p[0]) != M.MAVLINK_MSG_ID_HEARTBEAT:
+            sch = self._sched.get(mid)
+            if sch is None and mid != M.MAVLINK_MSG_ID_HEARTBEAT:
                 return DENIED
             us = 1_000_000 if sch is None else (int(sch.interval_s * 1e6) if sch.interval_s else -1)
-            self.mav.message_interval_send(int(p[0]), us)
+            self.mav.message_interval_send(mid, max(-(2**31), min(2**31 - 1, us)))
             return ACCEPTED
         if c == M.MAV_CMD_REQUEST_MESSAGE:
-            return ACCEPTED if self._send_one(int(p[0]), now) else FAILED
+            mid = as_int(p[0], 0, 2**24 - 1)
+            if mid is None:
+                return DENIED
+            return ACCEPTED if self._send_one(mid, now) else FAILED
         if c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._send_one(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now)
             return ACCEPTED
@@ -648,6 +741,11 @@ class MavlinkEndpoint:
         self, msg: mavlink.MAVLink_message, src: tuple[int, int], now: float, is_int: bool
     ) -> None:
         p = self.personality
+        bad = _item_problem(msg, is_int)
+        if bad is not None:  # refused before use: the upload (or guided request) goes on
+            self.invalid_count += 1
+            self._mission_ack(src, bad)
+            return
         if is_int or msg.command not in LOCATION_COMMANDS or msg.frame not in _GLOBAL_FRAMES:
             x, y = int(msg.x), int(msg.y)
         else:  # MISSION_ITEM carries degrees as floats
@@ -929,6 +1027,9 @@ class MavlinkEndpoint:
             "mode": self.personality.mode_name(),
             "rx": self.rx_count,
             "tx": self.tx_count,
+            "bad": self.bad_count,
+            "invalid": self.invalid_count,
+            "errors": self.error_count,
             "signing": None
             if self.key is None
             else {
@@ -938,6 +1039,31 @@ class MavlinkEndpoint:
                 "replayed": self.signing.replayed,
             },
         }
+
+
+def _item_problem(msg: mavlink.MAVLink_message, is_int: bool) -> int | None:
+    """MAV_MISSION_INVALID_PARAMn for the first field of a MISSION_ITEM(_INT) that is not
+    usable (p1..p3, x, y, z must be finite; p4, the yaw, may be NaN: "unchanged"), else None."""
+    if not finite(msg.param1):
+        return M.MAV_MISSION_INVALID_PARAM1
+    if not finite(msg.param2):
+        return M.MAV_MISSION_INVALID_PARAM2
+    if not finite(msg.param3):
+        return M.MAV_MISSION_INVALID_PARAM3
+    if math.isinf(msg.param4):
+        return M.MAV_MISSION_INVALID_PARAM4
+    located = msg.command in LOCATION_COMMANDS and msg.frame in _GLOBAL_FRAMES
+    scale = 1e-7 if is_int else 1.0
+    x, y = msg.x, msg.y
+    if not finite(x) or (located and not -90 <= x * scale <= 90):
+        return M.MAV_MISSION_INVALID_PARAM5_X
+    if not finite(y) or (located and not -180 <= y * scale <= 180):
+        return M.MAV_MISSION_INVALID_PARAM6_Y
+    if not is_int and not located and max(abs(x), abs(y)) >= 2**31:
+        return M.MAV_MISSION_INVALID_PARAM5_X  # stored as int32
+    if not finite(msg.z) or abs(msg.z) > _MAX_ALT_M:
+        return M.MAV_MISSION_INVALID_PARAM7
+    return None
 
 
 def _i16(x: float) -> int:

@@ -70,6 +70,62 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def finite(*xs: float) -> bool:
+    """True when every value is a finite number (MAVLink floats may carry NaN or inf)."""
+    return all(math.isfinite(x) for x in xs)
+
+
+def as_int(x: float, lo: int, hi: int) -> int | None:
+    """A MAVLink float field read as an integer: ``x`` truncated toward zero (as ArduPilot's
+    casts do) when it is finite and within [lo, hi], else None (the caller refuses)."""
+    if not math.isfinite(x) or not lo <= x <= hi:
+        return None
+    return int(x)
+
+
+def valid_quaternion(q: tuple[float, ...]) -> tuple[float, float, float, float] | None:
+    """SET_ATTITUDE_TARGET's (w, x, y, z), normalised, or None when it is not a rotation
+    (a non-finite component, or a norm far from 1: a NaN quaternion must never become a bank)."""
+    if len(q) != 4 or not finite(*q):
+        return None
+    n = math.sqrt(sum(c * c for c in q))
+    if not 0.5 <= n <= 1.5:
+        return None
+    return q[0] / n, q[1] / n, q[2] / n, q[3] / n
+
+
+#: accepted PARAM_SET ranges of the ArduPlane parameters that act in our SITL (ArduPilot's own
+#: @Range where it has one, else what keeps the simulation sane); a PARAM_SET outside is refused
+ARDUPLANE_PARAM_LIMITS: dict[str, tuple[float, float]] = {
+    "AIRSPEED_MIN": (5.0, 100.0),
+    "AIRSPEED_MAX": (5.0, 200.0),
+    "AIRSPEED_CRUISE": (5.0, 200.0),
+    "ROLL_LIMIT_DEG": (0.0, 90.0),
+    "PTCH_LIM_MAX_DEG": (0.0, 90.0),
+    "PTCH_LIM_MIN_DEG": (-90.0, 0.0),
+    "WP_RADIUS": (1.0, 32767.0),
+    "RTL_ALTITUDE": (-1.0, 10000.0),
+    "TKOFF_ALT": (0.0, 10000.0),
+    "LEVEL_ROLL_LIMIT": (0.0, 45.0),
+    "AUTOLAND_WP_ALT": (0.0, 10000.0),
+    "MIN_GROUNDSPEED": (0.0, 100.0),
+    "TRIM_THROTTLE": (0.0, 100.0),
+    "SCHED_LOOP_RATE": (50.0, 400.0),
+    "MAV_GCS_SYSID": (1.0, 255.0),
+    "FS_LONG_TIMEOUT": (1.0, 300.0),
+    "FS_SHORT_TIMEOUT": (0.1, 100.0),
+}
+#: the same for PX4 (its FW_* airspeeds, roll limit, loiter radius, offboard loss timeout)
+PX4_PARAM_LIMITS: dict[str, tuple[float, float]] = {
+    "COM_OF_LOSS_T": (0.0, 60.0),
+    "FW_AIRSPD_MIN": (0.5, 100.0),
+    "FW_AIRSPD_MAX": (0.5, 200.0),
+    "FW_AIRSPD_TRIM": (0.5, 200.0),
+    "FW_R_LIM": (35.0, 90.0),
+    "NAV_LOITER_RAD": (25.0, 1000.0),
+}
+
+
 def euler_from_quaternion(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
     """(w, x, y, z) -> (roll, pitch, yaw) rad, aerospace ZYX convention."""
     w, x, y, z = q
@@ -276,6 +332,8 @@ class Personality:
         self.params: dict[str, float] = {}
         self._int_params: set[str] = set()
         self._texts: list[tuple[int, str]] = []
+        #: messages refused because a field they use was NaN, infinite or out of range
+        self.invalid = 0
         self.nav_report = NavReport()
         self.last_state: FlownState | None = None
         self._geo_key: tuple[float, float] | None = None
@@ -295,6 +353,17 @@ class Personality:
     def param_from_wire(self, name: str, value: float, ptype: int) -> float:
         """Inverse of :meth:`param_wire_value`."""
         return float(round(value)) if name in self._int_params else float(value)
+
+    #: PARAM_SET ranges of parameters with an effect (name -> (lo, hi)); others: any finite
+    param_limits: ClassVar[dict[str, tuple[float, float]]] = {}
+
+    def param_ok(self, name: str, value: float) -> bool:
+        """Whether a PARAM_SET of ``value`` (already decoded by :meth:`param_from_wire`) may be
+        applied: finite (ArduPilot ignores NaN and inf sets) and inside ``param_limits``."""
+        if name not in self.params or not math.isfinite(value):
+            return False
+        lo, hi = self.param_limits.get(name, (-math.inf, math.inf))
+        return lo <= value <= hi
 
     def set_param(self, name: str, value: float) -> bool:
         """Set a known parameter (False when unknown); subclasses apply side effects."""
@@ -523,6 +592,7 @@ class ArduPlane(Personality):
     gps_fix_type = mavlink.GPS_FIX_TYPE_RTK_FIXED  # what ArduPilot's simulated GPS reports
     sends_ekf_status = True
     aspd_error_scale = 100.0  # GCS_MAVLINK_Plane: "incorrect units; see PR#7933"
+    param_limits = ARDUPLANE_PARAM_LIMITS
 
     #: mode names as pymavlink spells them (mavutil.mode_mapping_apm)
     MODES: ClassVar[dict[int, str]] = {
@@ -820,14 +890,25 @@ class ArduPlane(Personality):
     # --- commands --------------------------------------------------------------------------
     def command(self, cmd: Command, now: float) -> int | None:
         """GCS_MAVLINK_Plane::handle_command_int_packet and the common handlers it falls back
-        on, with the results the real ArduPlane 4.7 SITL answered."""
+        on, with the results the real ArduPlane 4.7 SITL answered.
+
+        Every parameter a command reads is checked first (finite, in range, an integer where
+        one is meant): a command with a NaN, an infinity or a value out of its field's range
+        is DENIED and changes nothing (the real SITL build aborts on NaN instead)."""
         c, p = cmd.command, cmd.params
         if c == mavlink.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            base, mode = as_int(p[0], 0, 255), as_int(p[1], 0, 2**32 - 1)
+            if base is None or mode is None:
+                return DENIED
+            if not base & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return UNSUPPORTED
-            return ACCEPTED if self.set_mode(int(p[1]), now) else FAILED
+            return ACCEPTED if self.set_mode(mode, now) else FAILED
         if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            return self._arm(p[0] > 0.5, p[1], now)
+            # arm = 1, disarm = 0 (GCS_MAVLINK::handle_command_component_arm_disarm compares
+            # exactly); anything else, or a NaN force code, is refused: never a disarm
+            if p[0] not in (0.0, 1.0) or not finite(p[1]):
+                return DENIED
+            return self._arm(p[0] == 1.0, p[1], now)
         if c == mavlink.MAV_CMD_GUIDED_CHANGE_SPEED:
             return self._change_speed(p)
         if c == mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE:
@@ -842,9 +923,14 @@ class ArduPlane(Personality):
             # must not change the speed (handle_command_DO_CHANGE_SPEED)
             if self.mode not in (GUIDED, AVOID_ADSB, AUTO):
                 return FAILED
+            if as_int(p[0], 0, 255) is None or not finite(p[1], p[2]):
+                return DENIED
             return ACCEPTED if self._do_change_speed(p) else FAILED
         if c == mavlink.MAV_CMD_DO_CHANGE_ALTITUDE:
-            alt = self._cmd_alt_amsl(p[0], int(p[1]))
+            frame = as_int(p[1], 0, 255)
+            if frame is None or not finite(p[0]) or abs(p[0]) > 100_000:
+                return DENIED
+            alt = self._cmd_alt_amsl(p[0], frame)
             if alt is None:
                 return DENIED
             self._change_wp_alt(alt)
@@ -854,15 +940,18 @@ class ArduPlane(Personality):
         if c == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return ACCEPTED if self.set_mode(RTL, now) else FAILED
         if c == mavlink.MAV_CMD_MISSION_START:
-            if p[0] or p[1]:  # first/last item not supported
+            if p[0] or p[1]:  # first/last item not supported (NaN is true, so DENIED too)
                 return DENIED
             return ACCEPTED if self.set_mode(AUTO, now) else FAILED
         if c == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = as_int(p[0], 0, 65535)
+            if seq is None or not finite(p[1]):
+                return DENIED
             if p[1] > 0.5:  # reset the mission: jump counters and the "complete" state
                 self._m_jumps.clear()
                 if self._m_state == "complete":
                     self._m_state = "stopped"
-            return ACCEPTED if self.mission_set_current(int(p[0]), now) else FAILED
+            return ACCEPTED if self.mission_set_current(seq, now) else FAILED
         if c == mavlink.MAV_CMD_DO_LAND_START:
             seq = next((it.seq for it in self.mission_items if it.command == c), None)
             if seq is None:
@@ -897,7 +986,7 @@ class ArduPlane(Personality):
     def _change_speed(self, p: tuple[float, float, float, float]) -> int:
         if self.mode != GUIDED:
             return FAILED
-        if int(p[0]) != 0:  # only airspeed
+        if p[0] != 0 or not finite(p[1], p[2]):  # only airspeed; a NaN speed or slew refused
             return DENIED
         # ModeGuided::handle_change_airspeed refuses speeds outside the tuning envelope and the
         # command then answers FAILED (ArduPlane 4.6+; 4.3-4.5 answered DENIED)
@@ -911,7 +1000,9 @@ class ArduPlane(Personality):
         """Plane::do_change_speed: a temporary airspeed (AIRSPEED_CRUISE is not written), -2
         back to cruise; groundspeed writes MIN_GROUNDSPEED; else a throttle writes
         TRIM_THROTTLE; False when nothing applied."""
-        kind, speed, thr = int(p[0]), p[1], p[2]
+        kind, speed, thr = as_int(p[0], 0, 255), p[1], p[2]
+        if kind is None or not finite(speed, thr):  # mission items reach here unchecked
+            return False
         if kind == mavlink.SPEED_TYPE_AIRSPEED:
             if speed == -2.0:
                 self._new_airspeed = None
@@ -920,7 +1011,7 @@ class ArduPlane(Personality):
                 self._new_airspeed = float(speed)
                 self.text(mavlink.MAV_SEVERITY_INFO, f"Set airspeed {int(speed)} m/s")
                 return True
-        elif kind == mavlink.SPEED_TYPE_GROUNDSPEED:
+        elif kind == mavlink.SPEED_TYPE_GROUNDSPEED and 0 <= speed <= 100:
             self.text(mavlink.MAV_SEVERITY_INFO, f"Set groundspeed {int(speed)}")
             self.params["MIN_GROUNDSPEED"] = float(speed)
             return True
@@ -934,8 +1025,8 @@ class ArduPlane(Personality):
         if self.mode != GUIDED:
             return FAILED
         z = cmd.z
-        if z in (-1.0, 0.0) or not math.isfinite(z):  # ArduPlane refuses -1 and 0
-            return DENIED
+        if z in (-1.0, 0.0) or not finite(z, cmd.params[2]) or abs(z) > 100_000:
+            return DENIED  # ArduPlane refuses -1 and 0; NaN, inf or absurd heights too
         alt = self._cmd_alt_amsl(z, cmd.alt_frame)
         if alt is None:
             return DENIED
@@ -947,13 +1038,13 @@ class ArduPlane(Personality):
     def _change_heading(self, p: tuple[float, float, float, float], now: float) -> int:
         if self.mode != GUIDED:
             return FAILED
-        if not 0.0 <= p[1] < 360.0:
+        if not 0.0 <= p[1] < 360.0 or not finite(p[2]):
             return DENIED
-        htype = int(p[0])
-        if htype == 2:  # HEADING_TYPE_DEFAULT: cancel the heading target
+        htype = as_int(p[0], 0, 255)
+        if htype == 2 and p[0] == 2:  # HEADING_TYPE_DEFAULT: cancel the heading target
             self._heading_type = None
             return ACCEPTED
-        if htype not in (0, 1):
+        if htype not in (0, 1) or p[0] != htype:
             return DENIED
         self._heading_type = htype
         self._target_heading = math.radians(p[1])
@@ -965,6 +1056,9 @@ class ArduPlane(Personality):
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             return DENIED
         frame = cmd.alt_frame
+        flags = as_int(cmd.params[1], 0, 2**32 - 1)
+        if flags is None or not finite(cmd.z) or abs(cmd.z) > 100_000:
+            return DENIED  # p1 (speed), p3 (radius) and p4 (yaw) may be NaN: "unchanged"
         alt = self._cmd_alt_amsl(cmd.z, frame)
         if alt is None:
             return DENIED
@@ -972,7 +1066,7 @@ class ArduPlane(Personality):
         # current position; ArduPlane then refuses the command instead of loading it
         if (lat == 0 and lon == 0) or (cmd.z == 0 and frame not in _ABSOLUTE_FRAMES):
             return DENIED
-        change_mode = int(cmd.params[1]) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        change_mode = flags & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
         if not (change_mode or self.mode == GUIDED):
             return FAILED
         self.set_mode(GUIDED, now)
@@ -1010,6 +1104,9 @@ class ArduPlane(Personality):
             # handle_set_position_target_global_int: GUIDED only, altitude only; its mask test
             # (type_mask & 0xFFFB) is true for any realistic mask, so the altitude is taken
             if self.mode == GUIDED and msg.type_mask & 0xFFFB:
+                if not finite(msg.alt) or abs(msg.alt) > 100_000:
+                    self.invalid += 1
+                    return
                 alt = self._cmd_alt_amsl(msg.alt, msg.coordinate_frame)
                 if alt is None:
                     self.text(
@@ -1033,7 +1130,11 @@ class ArduPlane(Personality):
     def _attitude_target(self, msg: mavlink.MAVLink_message, now: float) -> None:
         if self.mode != GUIDED:
             return  # only used in GUIDED
-        roll, pitch, _yaw = euler_from_quaternion(tuple(msg.q))
+        q = valid_quaternion(tuple(msg.q))
+        if q is None or not finite(msg.thrust) or not -1.0 <= msg.thrust <= 1.0:
+            self.invalid += 1  # a NaN quaternion is no attitude: never a full bank
+            return
+        roll, pitch, _yaw = euler_from_quaternion(q)
         inv = msg.type_mask ^ 0xFF
         att = inv & 0b10000111
         if att & 0b10000001 or att == 0b10000000:
@@ -1525,6 +1626,7 @@ class Px4(Personality):
 
     autopilot = mavlink.MAV_AUTOPILOT_PX4
     name = "PX4"
+    param_limits = PX4_PARAM_LIMITS
     MAIN: ClassVar[dict[int, str]] = {
         1: "MANUAL",
         2: "ALTCTL",
@@ -1613,11 +1715,16 @@ class Px4(Personality):
     def command(self, cmd: Command, now: float) -> int | None:
         c, p = cmd.command, cmd.params
         if c == mavlink.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            base, main, sub = as_int(p[0], 0, 255), as_int(p[1], 0, 255), as_int(p[2], 0, 255)
+            if base is None or main is None or sub is None:
+                return DENIED
+            if not base & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return UNSUPPORTED
-            return self.set_mode(int(p[1]), int(p[2]), now)
+            return self.set_mode(main, sub, now)
         if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] > 0.5:
+            if p[0] not in (0.0, 1.0) or not finite(p[1]):
+                return DENIED  # a NaN must never disarm
+            if p[0] == 1.0:
                 self.armed = True
                 return ACCEPTED
             if abs(p[1] - FORCE_DISARM_MAGIC) > 0.5:  # PX4 also needs force to disarm flying
@@ -1626,6 +1733,10 @@ class Px4(Personality):
             return ACCEPTED
         if c == mavlink.MAV_CMD_DO_REPOSITION:
             lat, lon = cmd.lat_lon_deg
+            if not (finite(lat, lon, cmd.z) and -90 <= lat <= 90 and -180 <= lon <= 180):
+                return DENIED
+            if abs(cmd.z) > 100_000:
+                return DENIED
             r = self.set_mode(4, 3, now)
             if r != ACCEPTED:
                 return r
@@ -1650,8 +1761,13 @@ class Px4(Personality):
             return
         if msg.type_mask & 0b10000000:  # attitude ignored: body-rate setpoints not supported
             return
-        roll, pitch, _ = euler_from_quaternion(tuple(msg.q))
-        thrust = float(msg.thrust) if not msg.type_mask & 0b01000000 else math.nan
+        q = valid_quaternion(tuple(msg.q))
+        use_thrust = not msg.type_mask & 0b01000000
+        if q is None or (use_thrust and not (finite(msg.thrust) and 0 <= msg.thrust <= 1)):
+            self.invalid += 1
+            return
+        roll, pitch, _ = euler_from_quaternion(q)
+        thrust = float(msg.thrust) if use_thrust else math.nan
         self._sp, self._sp_t = (roll, pitch, thrust), now
         if self.main == 6:
             self._fly_setpoint()

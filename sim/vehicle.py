@@ -409,7 +409,23 @@ class JsbsimVehicle:
 
         Of roll, turn rate and heading, the one given last becomes the lateral mode (given
         together, heading beats turn rate beats roll).
+
+        Raises:
+            ValueError: a target that is not a finite number (nothing is changed): NaN or inf
+                never reaches the flight model.
         """
+        given = {
+            "roll_rad": roll_rad,
+            "turn_rate_rps": turn_rate_rps,
+            "airspeed_mps": airspeed_mps,
+            "altitude_m": altitude_m,
+            "heading_rad": heading_rad,
+            "pitch_rad": pitch_rad,
+            "throttle_norm": throttle_norm,
+        }
+        for name, x in given.items():
+            if x is not None and not math.isfinite(x):
+                raise ValueError(f"set_targets: {name} must be finite, got {x!r}")
         if roll_rad is not None:
             self._lat_mode, self._roll_c = "roll", float(roll_rad)
         if turn_rate_rps is not None:

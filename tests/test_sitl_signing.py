@@ -60,6 +60,9 @@ def test_signed_vehicle_rejects_unsigned_forged_and_replayed(tmp_path):
         ).pack(rec)
         capture.append(bytes(frame))
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # the GCS speaks (as a real one does every second), so the telemetry stays with it:
+        # a valid frame from another port takes over only after the peer's 3 s of silence
+        good.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         s.sendto(capture[0], (host, port))  # first copy: valid
         s.sendto(capture[0], (host, port))  # second copy: replay
         s.sendto(capture[0], (host, port))  # third copy: replay
