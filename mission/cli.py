@@ -3,7 +3,8 @@
 Each verb lives in its own module under :mod:`mission.commands` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` to a handler
 ``(args) -> int``.  Handlers raise :class:`mission.errors.InputError` for bad input; this module
-turns it into located one-line messages and exit code 2, never a traceback.
+turns it into located one-line messages and exit code 2, never a traceback.  Any other exception
+is a bug: one ``internal error`` line and exit code 3.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from mission.errors import EXIT_BAD_INPUT, InputError
+from mission.errors import EXIT_BAD_INPUT, EXIT_INTERNAL, InputError
 
 #: Verb modules, in the order ``skyform --help`` lists them.
 VERBS = ("validate", "plan", "demo", "verify", "sitl", "envelope", "replay", "sim", "fly")
@@ -42,7 +43,7 @@ def build_parser(verbs: Sequence[str] = VERBS) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (0 ok, 1 violation, 2 bad input)."""
+    """Run the CLI; returns the exit code (0 ok, 1 violation, 2 bad input, 3 internal error)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     # Import only the verb being run: the simulator and bridge stacks are slow to import, and
     # `skyform validate` should not pay for them. `skyform --help` imports every verb.
@@ -61,6 +62,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("skyform: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:  # a bug, not bad input: one line, never a traceback
+        msg = " ".join(str(e).split())[:300]
+        print(f"skyform {args.verb}: internal error: {type(e).__name__}: {msg}", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

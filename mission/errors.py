@@ -7,6 +7,8 @@ from dataclasses import dataclass
 EXIT_OK = 0
 EXIT_VIOLATION = 1
 EXIT_BAD_INPUT = 2
+#: an unexpected exception (a bug): one "internal error" line, never a traceback
+EXIT_INTERNAL = 3
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,9 @@ Everything that can go wrong before schema validation becomes a located
 :class:`~mission.errors.Problem`: missing or unreadable file, a directory, a file over
 :data:`MAX_BYTES`, bytes that are not UTF-8 (with the byte offset), YAML syntax errors (line and
 column), duplicate keys in a mapping (YAML would silently keep the last one), nesting deeper than
-:data:`MAX_DEPTH`, and a top level that is not a mapping. Only :class:`yaml.SafeLoader` is used,
+:data:`MAX_DEPTH`, a top level that is not a mapping, and YAML 1.1-only number forms (``017``,
+``0x1F``, ``0b101``, ``2:30``, ``1_000``) and yes/no/on/off booleans, which YAML 1.1 and 1.2
+readers read differently (refused, not guessed). Only :class:`yaml.SafeLoader` is used,
 so no tag can construct arbitrary Python objects.
 """
 
@@ -12,8 +14,8 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import yaml
@@ -83,35 +85,65 @@ def line_of(lines: dict[NodePath, int], loc: tuple[Any, ...]) -> int:
 def read_bytes_checked(
     path: str | os.PathLike[str], max_bytes: int = MAX_BYTES, what: str = "file"
 ) -> bytes:
-    """Read a whole input file, refusing directories, unreadable files and oversized files.
+    """Read a whole input file, refusing directories, non-regular files (a FIFO or a device
+    would block or never end), unreadable files and files over ``max_bytes`` (bytes).
 
     Raises:
         InputError: located at the file (line 0) with the reason.
     """
     name = str(path)
-    p = Path(path)
     try:
-        if p.is_dir():
-            raise InputError(Problem(name, 0, "", f"is a directory, expected a {what}"))
-        with p.open("rb") as f:
-            data = f.read(max_bytes + 1)  # never read more than needed (e.g. /dev/zero)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise InputError(Problem(name, 0, "", "file not found")) from None
+    except IsADirectoryError:
+        raise InputError(Problem(name, 0, "", f"is a directory, expected a {what}")) from None
     except PermissionError:
         raise InputError(Problem(name, 0, "", "permission denied: cannot read file")) from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL byte in the name
+        why = getattr(e, "strerror", None) or str(e)
+        raise InputError(Problem(name, 0, "", f"cannot read file: {why}")) from None
+    try:
+        st = os.fstat(fd)  # of what was opened (no race with a swapped name)
+        if stat.S_ISDIR(st.st_mode):
+            raise InputError(Problem(name, 0, "", f"is a directory, expected a {what}"))
+        if not stat.S_ISREG(st.st_mode):
+            kind = _KINDS.get(stat.S_IFMT(st.st_mode), "not a regular file")
+            raise InputError(
+                Problem(name, 0, "", f"is a {kind}, not a regular file: expected a {what}")
+            )
+        if st.st_size > max_bytes:
+            raise InputError(_too_big(name, max_bytes, what))
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb") as f:
+            fd = -1
+            data = f.read(max_bytes + 1)  # never more than needed, even if the file grows
     except OSError as e:
         raise InputError(Problem(name, 0, "", f"cannot read file: {e.strerror or e}")) from None
+    finally:
+        if fd >= 0:
+            os.close(fd)
     if len(data) > max_bytes:
-        raise InputError(
-            Problem(
-                name,
-                0,
-                "",
-                f"file is larger than the {max_bytes / 2**20:g} MiB limit for a {what} "
-                "(is this the right file?)",
-            )
-        )
+        raise InputError(_too_big(name, max_bytes, what))
     return data
+
+
+_KINDS = {
+    stat.S_IFIFO: "FIFO (named pipe)",
+    stat.S_IFCHR: "character device",
+    stat.S_IFBLK: "block device",
+    stat.S_IFSOCK: "socket",
+}
+
+
+def _too_big(name: str, max_bytes: int, what: str) -> Problem:
+    return Problem(
+        name,
+        0,
+        "",
+        f"file is larger than the {max_bytes / 2**20:g} MiB limit for a {what} "
+        "(is this the right file?)",
+    )
 
 
 def decode_utf8(name: str, data: bytes) -> str:
@@ -166,6 +198,60 @@ def _reader_problem(name: str, text: str, err: yaml.reader.ReaderError) -> Probl
     )
 
 
+_INT_TAG = "tag:yaml.org,2002:int"
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_BOOL_TAG = "tag:yaml.org,2002:bool"
+#: YAML 1.1 number forms PyYAML reads as numbers but YAML 1.2 (and every reader) does not
+#: agree on: leading-zero octal ``017`` (= 15), ``0x1F``, ``0b101``, base-60 ``2:30`` (= 150)
+#: and digit separators ``1_000``.
+_YAML11_FORMS = (
+    (re.compile(r"^[-+]?0b[0-1_]+$"), "binary integer"),
+    (re.compile(r"^[-+]?0x[0-9a-fA-F_]+$"), "hexadecimal integer"),
+    (re.compile(r"^[-+]?0[0-9_]+$"), "leading-zero octal integer"),
+    (re.compile(r"^[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+(?:\.[0-9_]*)?$"), "base-60 number"),
+    (re.compile(r"_"), "number with '_' digit separators"),
+)
+
+
+def yaml11_number_form(node: yaml.Node) -> str | None:
+    """What YAML 1.1-only form a plain scalar is written in (None: an ordinary scalar).
+
+    skyform refuses these forms rather than guess: PyYAML (YAML 1.1) reads ``017`` as 15 and
+    ``2:30`` as 150, YAML 1.2 reads them as 17 and a string.  Booleans other than
+    true/false (``yes``, ``no``, ``on``, ``off``) are refused for the same reason.
+    """
+    if not isinstance(node, yaml.ScalarNode) or node.style is not None:
+        return None  # quoted scalars are strings, as written
+    if node.tag in (_INT_TAG, _FLOAT_TAG):
+        for rx, kind in _YAML11_FORMS:
+            if rx.search(node.value):
+                return kind
+    elif node.tag == _BOOL_TAG and node.value.lower() not in ("true", "false"):
+        return "boolean spelled yes/no/on/off"
+    return None
+
+
+def _form_problem(name: str, loader: yaml.SafeLoader, node: yaml.Node, path: NodePath) -> Problem:
+    kind = yaml11_number_form(node)
+    try:
+        read_as = repr(loader.construct_object(node))
+    except Exception:  # e.g. an integer too long to convert
+        read_as = "?"
+    hint = (
+        "write true or false"
+        if kind and kind.startswith("boolean")
+        else "write a plain decimal number (e.g. 17, 150, 31), or quote it for a string"
+    )
+    return Problem(
+        name,
+        node.start_mark.line + 1,
+        field_path(path),
+        f"{node.value!r} is a YAML 1.1 {kind} (YAML 1.1 reads it as {read_as}, YAML 1.2 "
+        f"differently); {hint}",
+        column=node.start_mark.column + 1,
+    )
+
+
 def _key_str(loader: yaml.SafeLoader, node: yaml.Node) -> str:
     if isinstance(node, yaml.ScalarNode):
         return str(loader.construct_object(node))
@@ -213,6 +299,8 @@ def _walk(name: str, loader: yaml.SafeLoader, root: yaml.Node) -> tuple[dict, li
                     continue
                 first[key] = line
                 child = (*path, key)
+                if yaml11_number_form(key_node):
+                    problems.append(_form_problem(name, loader, key_node, child))
                 lines.setdefault(child, line)
                 stack.append((value_node, child))
         elif isinstance(node, yaml.SequenceNode):
@@ -220,6 +308,8 @@ def _walk(name: str, loader: yaml.SafeLoader, root: yaml.Node) -> tuple[dict, li
                 child = (*path, str(i))
                 lines.setdefault(child, item.start_mark.line + 1)
                 stack.append((item, child))
+        elif yaml11_number_form(node):
+            problems.append(_form_problem(name, loader, node, path))
     return lines, problems
 
 
@@ -262,8 +352,8 @@ def parse_yaml(name: str, text: str) -> YamlDocument:
             raise InputError(_mark_problem(name, e)) from None
         except ValueError as e:  # e.g. an integer longer than Python's 4300-digit limit
             raise InputError(Problem(name, 0, "", f"YAML value cannot be read: {e}")) from None
-        if any("nested deeper" in p.message for p in problems):
-            raise InputError(problems)
+        if any("nested deeper" in p.message or "YAML 1.1" in p.message for p in problems):
+            raise InputError(sorted(problems, key=lambda p: (p.line, p.column)))
         try:
             data = loader.construct_document(root)
         except yaml.YAMLError as e:

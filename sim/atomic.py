@@ -1,8 +1,8 @@
 """Atomic file writes for sim's data files: a temporary file beside the target, then a rename.
 
 The same pattern as ``mission/atomic.py`` (which sim may not import): readers never see a
-half-written cache or measurement file, and a failed write leaves the old one in place.  Data
-files are made world-readable (``mkstemp`` creates them private).
+half-written cache or measurement file, and a failed write leaves the old one in place.  Files
+get the mode ``open()`` would give them, ``0o666 & ~umask`` (``mkstemp`` creates them private).
 """
 
 from __future__ import annotations
@@ -13,13 +13,27 @@ import tempfile
 from pathlib import Path
 
 
+def _umask() -> int:
+    """The process umask, read from /proc where possible (else set and restored)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    old = os.umask(0o077)
+    os.umask(old)
+    return old
+
+
 def write_text(path: str | os.PathLike[str], text: str) -> Path:
-    """Atomically write ``text`` (UTF-8) to ``path`` (mode 0644); returns the path."""
+    """Atomically write ``text`` (UTF-8) to ``path`` (mode 0666 & ~umask); returns the path."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
-        os.chmod(tmp, 0o644)
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
             fh.flush()

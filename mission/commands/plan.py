@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any
 
 from mission.errors import EXIT_OK, InputError, Problem
@@ -55,11 +56,18 @@ def summary(plan: Plan) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Handler: validate, plan, write (and plot)."""
+    from mission.outputs import check_output_file, check_plot_file
     from mission.planfile import write_plan
     from mission.schema import load_mission
     from planner.generate import plan_mission
     from planner.problem import InfeasibleStartError
 
+    # every output is checked before the (possibly long) planning starts
+    check_output_file(args.output, "-o")
+    if args.plot:
+        check_plot_file(args.plot, "--plot")
+        if Path(args.plot).resolve() == Path(args.output).resolve():
+            raise InputError(Problem(args.plot, 0, "--plot", "is the same file as -o"))
     spec = load_mission(args.mission)
     try:
         plan = plan_mission(spec, distributed=not args.centralised)
