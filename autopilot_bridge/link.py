@@ -37,7 +37,12 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from autopilot_bridge.telemetry import check_message
+
 log = logging.getLogger(__name__)
+#: a ``udpin`` link answers a new sender only after the current peer has sent no valid frame
+#: for this long (s): garbage, or a stranger talking while the vehicle talks, never redirects
+PEER_SILENCE_S = 3.0
 
 MAV = mavlink
 #: COMMAND_ACK result names by value (MAV_RESULT).
@@ -75,6 +80,18 @@ class CommandTimeoutError(CommandError):
 
 class CommandSupersededError(CommandError):
     """A newer command with the same id was sent before this one was acknowledged."""
+
+
+#: the only non-finite value allowed out: DO_REPOSITION's yaw, where NaN means "keep the
+#: current yaw" (the PX4 profile uses it; ArduPilot SITL would abort on it, so the ArduPlane
+#: profile sends 0)
+_NAN_ALLOWED = frozenset({(mavlink.MAV_CMD_DO_REPOSITION, "p4")})
+
+
+def _check_finite(command: int, **values: float) -> None:
+    for name, v in values.items():
+        if not math.isfinite(v) and not (math.isnan(v) and (command, name) in _NAN_ALLOWED):
+            raise ValueError(f"{command_name(command)}: {name} must be finite, got {v!r}")
 
 
 def command_name(cmd: int) -> str:
@@ -122,8 +139,20 @@ class Recorder(Protocol):
 # --- transports ----------------------------------------------------------------------------
 
 
+def reset_parser(mav: Any) -> None:
+    """Forget a pymavlink parser's partial frame (signing state is kept): each UDP datagram is
+    parsed on its own, so one datagram's garbage never swallows the next one's frames."""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
+
+
 class _UdpTransport:
-    """A UDP socket: ``udpout`` sends to a fixed peer, ``udpin`` answers the last sender."""
+    """A UDP socket: ``udpout`` sends to a fixed peer; ``udpin`` answers the first sender of a
+    valid frame, and another one only after that peer's :data:`PEER_SILENCE_S` of silence."""
+
+    datagrams = True  # each read is one datagram: the parser starts afresh for each
 
     def __init__(self, url: str) -> None:
         kind, _, rest = url.partition(":")
@@ -149,9 +178,24 @@ class _UdpTransport:
             self.sock.close()
             raise LinkError(f"{url}: {e}") from None
         self.fixed_peer = kind == "udpout"
+        self._peer_valid_s = -math.inf  # monotonic s of the peer's last valid frame
+        self.peer_changes = 0
+        self.peer_silence_s = PEER_SILENCE_S
 
     def fileno(self) -> int:
         return self.sock.fileno()
+
+    def note_valid(self, addr: Any, now: float) -> None:
+        """A valid frame came from ``addr`` at ``now`` (monotonic s): apply the peer policy."""
+        if self.fixed_peer or addr is None:
+            return
+        silent = now - self._peer_valid_s > self.peer_silence_s
+        if addr != self.peer and (self.peer is None or silent):
+            if self.peer is not None:
+                self.peer_changes += 1
+            self.peer = addr
+        if addr == self.peer:
+            self._peer_valid_s = now
 
     def send(self, buf: bytes) -> None:
         if self.peer is None:
@@ -160,8 +204,8 @@ class _UdpTransport:
         with contextlib.suppress(OSError):
             self.sock.sendto(buf, self.peer)
 
-    def recv_all(self) -> list[bytes]:
-        out: list[bytes] = []
+    def recv_all(self) -> list[tuple[bytes, Any]]:
+        out: list[tuple[bytes, Any]] = []
         while True:
             try:
                 data, addr = self.sock.recvfrom(65535)
@@ -169,16 +213,19 @@ class _UdpTransport:
                 return out
             except OSError:  # ECONNREFUSED from an earlier send: nothing to read
                 return out
-            if not self.fixed_peer:
-                self.peer = addr
-            out.append(data)
+            out.append((data, addr))
 
     def close(self) -> None:
         self.sock.close()
 
 
 class _MavutilTransport:
-    """Any other pymavlink device string (serial port, tcp:...), used only as a byte pipe."""
+    """Any other pymavlink device string (serial port, tcp:...), used only as a byte pipe.
+
+    A stream: the parser keeps its state across reads (a frame may span two), and pymavlink's
+    robust parsing resynchronises on the next start byte after junk."""
+
+    datagrams = False
 
     def __init__(self, url: str) -> None:
         from pymavlink import mavutil
@@ -200,9 +247,12 @@ class _MavutilTransport:
         with contextlib.suppress(OSError):
             self.f.write(buf)
 
-    def recv_all(self) -> list[bytes]:
+    def recv_all(self) -> list[tuple[bytes, Any]]:
         data = self.f.recv(65535)
-        return [bytes(data)] if data else []
+        return [(bytes(data), None)] if data else []
+
+    def note_valid(self, addr: Any, now: float) -> None:
+        """Streams have one peer: nothing to decide."""
 
     def close(self) -> None:
         self.f.close()
@@ -237,6 +287,8 @@ class LinkStats:
         sent: frames sent.
         received: frames parsed from the vehicle (any source).
         bad: frames dropped as bad data (CRC, signature, framing).
+        invalid: valid frames dropped because a field the bridge reads is NaN, infinite or out
+            of range (:func:`autopilot_bridge.telemetry.check_message`); never dispatched.
         acks: COMMAND_ACKs matched to a pending command.
         retries: commands resent after an ACK timeout.
         timeouts: commands that failed after all retries.
@@ -245,6 +297,7 @@ class LinkStats:
     sent: int = 0
     received: int = 0
     bad: int = 0
+    invalid: int = 0
     acks: int = 0
     retries: int = 0
     timeouts: int = 0
@@ -382,7 +435,12 @@ class MavLink:
         Unsigned links build the frame with one struct call (byte-identical to pymavlink's
         encoder, tested) instead of a message object: a third of the cost per vehicle, which
         is what a 100-vehicle batch waits for.  Signed links use pymavlink's encoder.
+
+        Raises:
+            ValueError: a non-finite quaternion component or thrust (nothing is sent).
         """
+        if not (math.isfinite(q[0] + q[1] + q[2] + q[3]) and math.isfinite(thrust)):
+            raise ValueError(f"SET_ATTITUDE_TARGET: q {q} and thrust {thrust} must be finite")
         if self.closed or not self.tx_enabled:
             return
         ts, tc = self.target_system, self.target_component
@@ -442,7 +500,12 @@ class MavLink:
         timeout_s: float | None = None,
         retries: int | None = None,
     ) -> Future[int]:
-        """Send COMMAND_INT; the future resolves to the MAV_RESULT of its ACK."""
+        """Send COMMAND_INT; the future resolves to the MAV_RESULT of its ACK.
+
+        Raises:
+            ValueError: a non-finite parameter (nothing is sent; DO_REPOSITION's p4 may be NaN).
+        """
+        _check_finite(command, p1=p1, p2=p2, p3=p3, p4=p4, z=z)
         msg = self.mav.command_int_encode(
             self.target_system,
             self.target_component,
@@ -474,7 +537,12 @@ class MavLink:
         timeout_s: float | None = None,
         retries: int | None = None,
     ) -> Future[int]:
-        """Send COMMAND_LONG; resends carry an incremented ``confirmation`` as the spec asks."""
+        """Send COMMAND_LONG; resends carry an incremented ``confirmation`` as the spec asks.
+
+        Raises:
+            ValueError: a non-finite parameter (nothing is sent).
+        """
+        _check_finite(command, p1=p1, p2=p2, p3=p3, p4=p4, p5=p5, p6=p6, p7=p7)
         msg = self.mav.command_long_encode(
             self.target_system, self.target_component, command, 0, p1, p2, p3, p4, p5, p6, p7
         )
@@ -532,29 +600,45 @@ class MavLink:
             return 0
         t = time.monotonic() if now is None else now
         t_unix = time.time()
-        for data in datagrams:
+        per_datagram = self.transport.datagrams
+        for data, addr in datagrams:
             if not self.rx_enabled:
                 continue
+            if per_datagram:
+                reset_parser(self.mav)
             try:
                 msgs = self.mav.parse_buffer(data) or []
-            except mavlink.MAVError:
+            except Exception:  # pymavlink raises MAVError (and worse) on some garbage
                 self.stats.bad += 1
+                reset_parser(self.mav)
                 continue
+            finally:
+                if per_datagram:
+                    reset_parser(self.mav)  # a truncated frame ends with its datagram
+            valid = False
             for msg in msgs:
                 n += 1
-                self._dispatch(msg, t, t_unix)
+                valid = self._dispatch(msg, t, t_unix) or valid
+            if valid:
+                self.transport.note_valid(addr, t)
         return n
 
-    def _dispatch(self, msg: Any, t: float, t_unix: float) -> None:
+    def _dispatch(self, msg: Any, t: float, t_unix: float) -> bool:
+        """Check, record and hand one parsed message on; True when it was a valid frame from
+        the vehicle (its sender may then be answered: :meth:`_UdpTransport.note_valid`)."""
         mid = msg.get_msgId()
         if mid == mavlink.MAVLINK_MSG_ID_BAD_DATA:
             self.stats.bad += 1
-            return
+            return False
+        if check_message(msg) is not None:
+            self.stats.invalid += 1  # dropped whole: no handler, no tracker, no tlog
+            # CRC-correct (and authenticated when signing): its sender is a real peer
+            return bool(msg.get_srcSystem() == self.target_system)
         self.stats.received += 1
         if self.recorder is not None and mid != MSG_ID_SETUP_SIGNING:
             self.recorder.record(bytes(msg.get_msgbuf()), t_unix)
         if msg.get_srcSystem() != self.target_system:
-            return  # another system on a shared link: not ours to interpret
+            return False  # another system on a shared link: not ours to interpret
         self.last_rx_s = t
         if (
             mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT
@@ -570,6 +654,7 @@ class MavLink:
                 fn(msg, t)
             except Exception:  # a bad handler must not stop the link
                 log.exception("%s: handler failed on %s", self.name, msg.get_type())
+        return True
 
     def _on_ack(self, msg: Any, t: float) -> None:
         ts = getattr(msg, "target_system", 0)

@@ -72,6 +72,98 @@ PX4_AUTO_MODES = {
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
 MAV_MODE_FLAG_SAFETY_ARMED = 128
+#: MAV_RESULT values a COMMAND_ACK may carry (0 ACCEPTED .. 9 COMMAND_INT_ONLY / 10 LONG_ONLY)
+_MAV_RESULTS = range(0, 11)
+#: MAV_PARAM_TYPE integer types (PX4 sends them bytewise in the float: any bit pattern)
+_INT_PARAM_TYPES = frozenset({1, 2, 3, 4, 5, 6, 7, 8})
+_ALT_LIMIT_M = 100_000.0  # |altitude| beyond this is no aircraft of ours
+_RATE_LIMIT_RPS = 50.0  # |body rate| beyond this is no aircraft of ours
+_SPEED_LIMIT_MPS = 1000.0
+
+
+def _fin(*xs: float) -> bool:
+    return all(math.isfinite(x) for x in xs)
+
+
+def _check_gpi(m: Any) -> str | None:
+    if not -900_000_000 <= m.lat <= 900_000_000:
+        return "lat out of range"
+    if not -1_800_000_000 <= m.lon <= 1_800_000_000:
+        return "lon out of range"
+    if abs(m.alt) > _ALT_LIMIT_M * 1000 or abs(m.relative_alt) > _ALT_LIMIT_M * 1000:
+        return "alt out of range"
+    if not (0 <= m.hdg < 36000 or m.hdg == 65535):
+        return "hdg out of range"
+    return None
+
+
+def _check_attitude(m: Any) -> str | None:
+    if not _fin(m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed):
+        return "non-finite field"
+    if abs(m.roll) > math.pi + 1e-3 or abs(m.pitch) > math.pi / 2 + 1e-3:
+        return "roll/pitch out of range"
+    if abs(m.yaw) > 2 * math.pi + 1e-3:
+        return "yaw out of range"
+    if max(abs(m.rollspeed), abs(m.pitchspeed), abs(m.yawspeed)) > _RATE_LIMIT_RPS:
+        return "body rate out of range"
+    return None
+
+
+def _check_hud(m: Any) -> str | None:
+    if not _fin(m.airspeed, m.groundspeed, m.alt, m.climb):
+        return "non-finite field"
+    if not 0 <= m.airspeed <= _SPEED_LIMIT_MPS or not 0 <= m.groundspeed <= _SPEED_LIMIT_MPS:
+        return "speed out of range"
+    if abs(m.alt) > _ALT_LIMIT_M or abs(m.climb) > _SPEED_LIMIT_MPS:
+        return "alt/climb out of range"
+    if not 0 <= m.throttle <= 100:
+        return "throttle out of range"
+    return None
+
+
+def _check_aoa(m: Any) -> str | None:
+    if not _fin(m.AOA, m.SSA) or abs(m.AOA) > 180 or abs(m.SSA) > 180:
+        return "angle not finite or out of range"
+    return None
+
+
+def _check_wind(m: Any) -> str | None:
+    if not _fin(m.direction, m.speed, m.speed_z):
+        return "non-finite field"
+    if not 0 <= m.speed <= _SPEED_LIMIT_MPS or abs(m.direction) > 360:
+        return "out of range"
+    return None
+
+
+def _check_ack(m: Any) -> str | None:
+    return None if m.result in _MAV_RESULTS else "unknown MAV_RESULT"
+
+
+def _check_param(m: Any) -> str | None:
+    if m.param_type not in _INT_PARAM_TYPES and not math.isfinite(m.param_value):
+        return "non-finite param_value"
+    return None
+
+
+_CHECKS = {
+    "GLOBAL_POSITION_INT": _check_gpi,
+    "ATTITUDE": _check_attitude,
+    "VFR_HUD": _check_hud,
+    "AOA_SSA": _check_aoa,
+    "WIND": _check_wind,
+    "COMMAND_ACK": _check_ack,
+    "PARAM_VALUE": _check_param,
+}
+
+
+def check_message(msg: Any) -> str | None:
+    """Why a message the bridge reads cannot be used (a NaN or infinite float, a value out of
+    its field's physical range, an unknown enum value), or None when it can. Messages the
+    bridge does not interpret always pass (their NaNs are the MAVLink spec's "unknown", e.g.
+    HOME_POSITION's q). The link drops and counts what fails (``LinkStats.invalid``); the
+    tracker checks again, so a tlog replay is held to the same rules."""
+    check = _CHECKS.get(msg.get_type())
+    return None if check is None else check(msg)
 
 
 def mode_name(autopilot: int, custom_mode: int) -> str:
@@ -97,7 +189,8 @@ class VehicleState:
         north_m, east_m, up_m: position in the local tangent plane, m.
         lat_deg, lon_deg, alt_m: geodetic position, alt above mean sea level, m.
         heading_rad: heading (ATTITUDE yaw), clockwise from north, [0, 2 pi).
-        course_rad: ground-track direction from the NED velocity, [0, 2 pi).
+        course_rad: ground-track direction from the NED velocity, [0, 2 pi) (nan below
+            0.1 m/s ground speed, where it is undefined).
         airspeed_mps: true airspeed, m/s (nan before the first VFR_HUD).
         groundspeed_mps: horizontal ground speed, m/s.
         climb_mps: vertical speed, positive up, m/s.
@@ -162,12 +255,17 @@ class TelemetryTracker:
         self.t_att: float | None = None
         self.t_any: float | None = None
         self.n_pos = 0
+        #: messages dropped whole because :func:`check_message` refused them
+        self.rejected = 0
         self._version = 0
         self._cache: tuple[int, VehicleState] | None = None
 
     def update(self, msg: Any, t_s: float) -> bool:
         """Fold in one message received at ``t_s``; True when it was a position update."""
         if msg.get_srcSystem() != self.sysid:
+            return False
+        if check_message(msg) is not None:
+            self.rejected += 1  # never half-applied: the last valid message stays
             return False
         mt = msg.get_type()
         if mt == "HEARTBEAT":
@@ -253,10 +351,11 @@ class TelemetryTracker:
             roll, pitch = float(a.roll), float(a.pitch)
             # Euler kinematics: psi_dot = (q sin(phi) + r cos(phi)) / cos(theta)
             c = math.cos(pitch)
+            # at +-90 deg pitch the heading rate is undefined: the body yaw rate stands in
             turn = (
                 (a.pitchspeed * math.sin(roll) + a.yawspeed * math.cos(roll)) / c
                 if abs(c) > 1e-3
-                else math.nan
+                else float(a.yawspeed)
             )
         else:
             heading = math.radians(g.hdg * 0.01) if g.hdg != 65535 else course
