@@ -31,6 +31,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -109,6 +110,7 @@ class _Vehicle:
     submitted_s: float | None = None
     submitted_vs: float | None = None
     active_since_vs: float = 0.0
+    pos_arrival_vs: float | None = None
 
 
 @dataclass(frozen=True)
@@ -234,6 +236,8 @@ class Bridge:
                 prof = pcls(ctx)
                 prof.vehicle_clock = cfg.vehicle_clock  # dead reckoning of failsafe loiters
                 self._v[vs.id] = _Vehicle(vs, link, tracker, prof)
+                if cfg.vehicle_clock is not None:
+                    link.add_handler(self._arrivals(self._v[vs.id], cfg.vehicle_clock))
                 self.hub.add(link)
         except BaseException:
             for v in self._v.values():
@@ -251,6 +255,18 @@ class Bridge:
         self.hub.start()
         self._started = True
         return self
+
+    @staticmethod
+    def _arrivals(v: _Vehicle, clock: Callable[[], float]) -> Callable[[object, float], None]:
+        """A link handler noting on ``clock`` when each position of ``v`` arrives."""
+        sysid = v.spec.sysid
+
+        def on_message(msg: object, _t: float) -> None:
+            m: Any = msg
+            if m.get_srcSystem() == sysid and m.get_type() == "GLOBAL_POSITION_INT":
+                v.pos_arrival_vs = clock()
+
+        return on_message
 
     def __enter__(self) -> Bridge:
         return self.start()
@@ -466,11 +482,11 @@ class Bridge:
                     verdict = self.failsafe.check(
                         now, v.tracker.t_pos, v.submitted_s, v.active_since_s, in_guided
                     )
-                else:  # lock-step: silence measured on the vehicles' clock, not the wall's
-                    g = v.tracker.gpi
+                else:  # lock-step: silence measured on the vehicles' clock, not the wall's,
+                    # between arrivals (as on the wall's): a slow link is not a silent one
                     verdict = self._fs_vehicle.check(
                         clock(),
-                        g.time_boot_ms * 1e-3 if g is not None else None,
+                        v.pos_arrival_vs,
                         v.submitted_vs,
                         v.active_since_vs,
                         in_guided,

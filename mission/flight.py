@@ -20,6 +20,13 @@ never looks like a lost link.
    wait until the hub thread has sent them, then advance the fleet to the next tick.  Nothing
    depends on wall-clock time except the optional pacing (``speedup``), so a run is
    reproducible up to the hub's thread timing.
+   With an impaired link (``FlightOptions.link``, ``skyform sim --link-*``) a
+   :class:`sim.relay.UdpRelay` sits between the bridge and each vehicle, on the simulation
+   clock: it is pumped before and after every fleet step, so its loss, fades, delay, jitter,
+   duplication and reordering happen in simulated seconds, and instead of waiting for fresh
+   telemetry (which may be lost or late) each tick waits until the bridge has parsed
+   everything the relays delivered.  Failsafe losses the faults cause (telemetry silence) are
+   expected ones: they are listed with the link cuts.
 3. While stepping, every vehicle's :class:`sim.vehicle.FlownState` is sampled at ``sample_hz``
    (the simulator's own truth: what the flown-compliance verifier judges), and every setpoint
    sent is logged (what :func:`planner.envelope.admissibility` judges).
@@ -46,6 +53,7 @@ from planner.plan import Plan, Track
 from planner.spec import MissionSpec
 from planner.tracking import AUTOPILOT_GAINS, Measured, Tracker, TrackingGains
 from planner.tracking import Setpoint as TrackSetpoint
+from sim.relay import LinkImpairment, RelayStats, UdpRelay
 
 F = NDArray[np.float64]
 
@@ -77,6 +85,8 @@ class FlightOptions:
         cut_links: vehicle id -> plan time (s) at which its downlink is cut (the bridge hears
             nothing more; its failsafe loiters the vehicle); None: the mission's scheduled
             ``losses`` (:func:`mission.controllers.link_cuts`).
+        link: impair every vehicle's link with a relay on the simulation clock (None: direct
+            links); each vehicle's relay draws from ``link.seed * 1000 + sysid``.
     """
 
     profile: str = "ardupilot"
@@ -90,6 +100,7 @@ class FlightOptions:
     telemetry_wait_s: float = 2.0
     duration_s: float | None = None
     cut_links: dict[str, float] | None = None
+    link: LinkImpairment | None = None
 
     def __post_init__(self) -> None:
         if self.profile not in PERSONALITY_FOR_PROFILE:
@@ -164,7 +175,9 @@ class FlightRecord:
         losses: failsafe events (:class:`autopilot_bridge.LossEvent`).
         prepare_errors: vehicle id -> why it could not be prepared.
         tlog: path of the flight log.
-        link_cuts: vehicle id -> plan time its link was cut, s (expected losses).
+        link_cuts: vehicle id -> plan time its link was cut, s (expected losses; with an
+            impaired link also the vehicles whose telemetry failsafe the faults triggered, at
+            the failsafe's time).
         graphs: control graphs used (leader-follower: ``{"t_s", "root", "vehicles", ...}``).
     """
 
@@ -184,6 +197,7 @@ class FlightRecord:
     tlog: Path | None
     link_cuts: dict[str, float] = field(default_factory=dict)
     graphs: list[dict[str, Any]] = field(default_factory=list)
+    relays: dict[str, RelayStats] = field(default_factory=dict)
 
     @property
     def real_time_factor(self) -> float:
@@ -254,8 +268,9 @@ def _measured(st: Any) -> Measured:
 class _Stepper:
     """Advances the fleet one service period at a time, sampling flown states on the way."""
 
-    def __init__(self, fleet: Any, sample_hz: float) -> None:
+    def __init__(self, fleet: Any, sample_hz: float, relays: list[Any] | None = None) -> None:
         self.fleet = fleet
+        self.relays = relays or []
         self.every = max(1, round(1.0 / (sample_hz * fleet.period_s)))
         self.k = 0
         self.flown: dict[str, list[Any]] = {sv.spec.id: [] for sv in fleet.vehicles}
@@ -266,7 +281,11 @@ class _Stepper:
             self.flown[sv.spec.id].append(sv.vehicle.state())
 
     def step(self) -> None:
+        for r in self.relays:  # uplink due now reaches the vehicles before they step
+            r.pump()
         self.fleet.step_period()
+        for r in self.relays:  # the step's downlink, forwarded when due
+            r.pump()
         self.k += 1
         if self.k % self.every == 0:
             self.sample()
@@ -293,6 +312,7 @@ def fly_sim(
     """
     from autopilot_bridge import Bridge, BridgeConfig, FailsafeConfig, ProfileConfig
     from autopilot_bridge import Setpoint as BridgeSetpoint
+    from autopilot_bridge.link import LinkConfig
     from mission.controllers import flight_controller, link_cuts
     from sim.fleet import Fleet
 
@@ -301,6 +321,12 @@ def fly_sim(
     cut: set[str] = set()
     lf = None
     links = sim_links(spec, opt.mission_ports)
+    relays: dict[str, UdpRelay] = {}
+    fleet_links = links
+    clock: list[Callable[[], float]] = [lambda: 0.0]  # the fleet's, once it exists
+    if opt.link is not None:
+        # bridge (udpin G) <- relay (binds V, sends from its own port) <- vehicle (udpin V)
+        links, fleet_links, relays = _relayed_links(spec, opt.link, lambda: clock[0]())
     flown_spec = dataclasses.replace(
         spec, vehicles=tuple(dataclasses.replace(v, link=links[v.id]) for v in spec.vehicles)
     )
@@ -314,9 +340,18 @@ def fly_sim(
         time_scale=opt.speedup if paced else 1.0,
         prepare_timeout_s=opt.prepare_timeout_s,
     )
-    fleet = Fleet(
-        flown_spec, seed=opt.seed, personality=PERSONALITY_FOR_PROFILE[opt.profile], links=links
-    )
+    try:
+        fleet = Fleet(
+            flown_spec,
+            seed=opt.seed,
+            personality=PERSONALITY_FOR_PROFILE[opt.profile],
+            links=fleet_links,
+        )
+    except BaseException:
+        for r in relays.values():
+            r.close()
+        raise
+    clock[0] = lambda: fleet.time_s
     cfg = BridgeConfig(
         profile=opt.profile,
         profile_config=pc,
@@ -324,13 +359,17 @@ def fly_sim(
         # the first ones wait in the profile's hold meanwhile, which is no planner failure
         failsafe=FailsafeConfig(start_grace_s=max(30.0, opt.prepare_timeout_s * PREPARE_SPEEDUP)),
         vehicle_clock=lambda: fleet.time_s,
+        # a lossy radio: a GCS keeps asking (each try is one more chance through the loss)
+        link=LinkConfig(retries=8) if relays else LinkConfig(),
     )
     try:
         bridge = Bridge.from_mission(flown_spec, cfg, tlog_path=tlog_path)
     except BaseException:
         fleet.close()
+        for r in relays.values():
+            r.close()
         raise
-    stepper = _Stepper(fleet, opt.sample_hz)
+    stepper = _Stepper(fleet, opt.sample_hz, list(relays.values()))
     by_id = {vp.id: vp for vp in plan.vehicles}
     commands = {vp.id: CommandLog() for vp in plan.vehicles}
     t_end = plan_end_s(plan)
@@ -373,6 +412,8 @@ def fly_sim(
         prepare_wall = time.monotonic() - w0
         # plan t = 0 is vehicle (simulation) time 0: `skyform replay` aligns on this mark
         bridge.mark("skyform:plan_start vehicle_t=0")
+        for r in relays.values():
+            r.active = True
         # --- lock step ---
         trackers: dict[str, Tracker] = {}
         for vid in bridge.active():
@@ -399,9 +440,12 @@ def fly_sim(
         w1 = time.monotonic()
         prev_t = -math.inf
         while t < t_end - 1e-9:
-            fresh = [vid for vid in trackers if vid not in cut]
-            if not _wait_fresh(bridge, fresh, prev_t, opt.telemetry_wait_s):
-                stale += 1
+            if relays:  # what the relays delivered is parsed; lost or late is the link's
+                _hub_pump(bridge)
+            else:
+                fresh = [vid for vid in trackers if vid not in cut]
+                if not _wait_fresh(bridge, fresh, prev_t, opt.telemetry_wait_s):
+                    stale += 1
             states = bridge.states()
             batch = {}
             if lf is not None:
@@ -427,6 +471,8 @@ def fly_sim(
                     bridge.link(vid).rx_enabled = False  # the downlink: commands still get in
                     cut.add(vid)
                     bridge.mark(f"skyform:link_cut {vid}")
+            if relays:
+                _hub_pump(bridge)  # the failsafe judges what has arrived by now
             bridge.check_failsafe()
             for ev in bridge.poll_losses():
                 trackers.pop(ev.vehicle, None)
@@ -448,7 +494,14 @@ def fly_sim(
             time.sleep(0.001)
             closer.join(0.001)
         fleet.close()
+        for r in relays.values():
+            r.close()
     reports = bridge.report()
+    expected = {vid: cuts[vid] for vid in cut}
+    if relays:  # the failsafe loiters the faults caused were asked for, as a cut is
+        for ev in bridge.losses():
+            if ev.kind == "telemetry" and ev.loitered and ev.vehicle not in expected:
+                expected[ev.vehicle] = ev.vehicle_t_s if ev.vehicle_t_s is not None else t
     return FlightRecord(
         spec=flown_spec,
         plan=plan,
@@ -464,9 +517,31 @@ def fly_sim(
         losses=bridge.losses(),
         prepare_errors=prepare_errors,
         tlog=Path(tlog_path) if tlog_path is not None else None,
-        link_cuts={vid: cuts[vid] for vid in cut},
+        link_cuts=expected,
         graphs=lf.graphs() if lf is not None else [],
+        relays={vid: r.stats for vid, r in relays.items()},
     )
+
+
+def _relayed_links(
+    spec: MissionSpec, link: LinkImpairment, clock: Callable[[], float]
+) -> tuple[dict[str, str], dict[str, str], dict[str, UdpRelay]]:
+    """Bridge link, vehicle link and relay per vehicle id for an impaired-link flight."""
+    bridge_links, fleet_links, relays = {}, {}, {}
+    try:
+        for v in spec.vehicles:
+            g = _free_port("127.0.0.1")
+            imp = dataclasses.replace(link, seed=link.seed * 1000 + v.sysid)
+            # a clean link while the bridge prepares: the faults start with the guidance
+            r = UdpRelay(g, impairment=imp, clock=clock, active=False)
+            relays[v.id] = r
+            bridge_links[v.id] = f"udpin:127.0.0.1:{g}"
+            fleet_links[v.id] = f"udpin:127.0.0.1:{r.vehicle_port}"
+    except BaseException:
+        for r in relays.values():
+            r.close()
+        raise
+    return bridge_links, fleet_links, relays
 
 
 def _trim(flown: dict[str, list[Any]], t_end: float) -> dict[str, list[Any]]:
@@ -478,6 +553,21 @@ def _hub_barrier(bridge: Any, timeout_s: float = 2.0) -> None:
     """Return once the hub thread has run everything posted before (the submitted batch)."""
     done = threading.Event()
     bridge.hub.post(done.set)
+    done.wait(timeout_s)
+
+
+def _hub_pump(bridge: Any, timeout_s: float = 2.0) -> None:
+    """Return once the hub thread has parsed every datagram waiting on the bridge's links."""
+    done = threading.Event()
+
+    def pump_all() -> None:
+        try:
+            for vid in bridge.status():
+                bridge.link(vid).pump()
+        finally:
+            done.set()
+
+    bridge.hub.post(pump_all)
     done.wait(timeout_s)
 
 

@@ -146,6 +146,8 @@ class UdpRelay:
         clock: time source, s (default ``time.monotonic``); with a clock other than the wall's,
             drive the relay with :meth:`pump` instead of :meth:`start`.
         gap_report_s: record delivery gaps longer than this in :attr:`stats`, s.
+        active: impair from the start (False: pass everything through at once until
+            :attr:`active` is set, e.g. while a driver prepares the vehicles; cuts still act).
     """
 
     def __init__(
@@ -160,6 +162,7 @@ class UdpRelay:
         impairment: LinkImpairment | None = None,
         clock: Callable[[], float] | None = None,
         gap_report_s: float = 1.0,
+        active: bool = True,
     ) -> None:
         imp = impairment or LinkImpairment(loss=loss, delay_s=delay_s, jitter_s=jitter_s, seed=seed)
         self.impairment = imp
@@ -169,6 +172,7 @@ class UdpRelay:
         self.rng = random.Random(imp.seed)
         self.clock = clock or time.monotonic
         self.gap_report_s = gap_report_s
+        self.active = active
         self.ground = (host, ground_port)
         self.vside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.vside.bind((host, vehicle_port))
@@ -192,8 +196,7 @@ class UdpRelay:
         self._fade = False
         self._switch_at = math.inf
         self._fade_start = 0.0
-        if imp.burst_s > 0:
-            self._switch_at = self.clock() + self.rng.expovariate(1.0 / imp.burst_every_s)
+        self._chain_started = imp.burst_s <= 0
         self._last_delivery: dict[str, float | None] = {"up": None, "down": None}
 
     def start(self) -> UdpRelay:
@@ -225,7 +228,8 @@ class UdpRelay:
             self._thread.join(2.0)
         with self._lock:
             now = self.clock()
-            self._advance(now)
+            if self.active:
+                self._advance(now)
             if self._fade:
                 self.stats.fades.append((self._fade_start, now))
                 self._fade = False
@@ -249,6 +253,9 @@ class UdpRelay:
     def _advance(self, now: float) -> None:
         """Move the fade chain up to ``now``, recording the fades it passes."""
         imp = self.impairment
+        if not self._chain_started:  # the first good stretch starts with the faults
+            self._chain_started = True
+            self._switch_at = now + self.rng.expovariate(1.0 / imp.burst_every_s)
         while now >= self._switch_at:
             t = self._switch_at
             if self._fade:
@@ -264,6 +271,13 @@ class UdpRelay:
         imp = self.impairment
         with self._lock:
             now = self.clock()
+            if not self.active:  # a clean link (no random draws: the faults start unchanged)
+                if self._cut[direction]:
+                    self.stats.dropped[direction] += 1
+                    return
+                self._n += 1
+                heapq.heappush(self._queue, (now, self._n, direction, data))
+                return
             self._advance(now)
             if (
                 self._cut[direction]

@@ -23,6 +23,9 @@ from typing import Any
 
 from mission.errors import InputError, Problem
 
+#: default pace of a flight with an impaired link (x real time; see ``run``)
+LINK_SPEEDUP = 4.0
+
 
 def _speedup(text: str) -> float:
     try:
@@ -32,6 +35,67 @@ def _speedup(text: str) -> float:
     if not x > 0 or math.isnan(x):
         raise argparse.ArgumentTypeError(f"must be > 0 (inf: as fast as possible), got {text!r}")
     return x
+
+
+def _probability(text: str) -> float:
+    """A probability in [0, 1) (``--link-loss``, ``--link-dup``, ``--link-reorder``)."""
+    try:
+        x = float(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
+    if not 0.0 <= x < 1.0:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"must be within [0, 1), got {text!r}")
+    return x
+
+
+def _milliseconds(text: str) -> float:
+    """A finite duration >= 0 in ms, returned in s (``--link-delay-ms``, ``--link-jitter-ms``)."""
+    try:
+        x = float(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
+    if not (math.isfinite(x) and x >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return x / 1000.0
+
+
+def _fade(text: str) -> tuple[float, float]:
+    """``LEN_S/EVERY_S`` (``--link-burst``): mean fade length and mean time between fades, s."""
+    a, sep, b = text.partition("/")
+    try:
+        length, every = float(a), float(b) if sep else 30.0
+    except ValueError:
+        length = every = math.nan
+    if not (math.isfinite(length) and length > 0 and math.isfinite(every) and every > 0):
+        raise argparse.ArgumentTypeError(
+            f"expected LEN_S[/EVERY_S] (mean fade length and mean time between fades, s, both "
+            f"> 0), got {text!r}"
+        )
+    return length, every
+
+
+def link_impairment(args: argparse.Namespace) -> Any:
+    """The :class:`sim.relay.LinkImpairment` the ``--link-*`` options ask for (None: none)."""
+    from sim.relay import LinkImpairment
+
+    given = [
+        getattr(args, k, None)
+        for k in ("link_loss", "link_delay_ms", "link_jitter_ms", "link_dup", "link_reorder")
+    ]
+    burst = getattr(args, "link_burst", None)
+    if all(x is None for x in given) and burst is None:
+        return None
+    loss, delay, jitter, dup, reorder = (0.0 if x is None else x for x in given)
+    return LinkImpairment(
+        loss=loss,
+        delay_s=delay,
+        jitter_s=jitter,
+        duplicate=dup,
+        reorder=reorder,
+        burst_s=burst[0] if burst else 0.0,
+        burst_every_s=burst[1] if burst else 30.0,
+        seed=getattr(args, "link_seed", 0),
+    )
 
 
 def plan_or_fail(spec: Any, mission: str) -> Any:
@@ -111,12 +175,20 @@ def run(args: argparse.Namespace) -> int:
                 Problem("--cut-link", 0, vid, f"not a vehicle of the mission ({', '.join(ids)})")
             )
         cuts[vid] = t_cut
+    link = link_impairment(args)
+    speedup = args.speedup
+    if link is not None and math.isinf(speedup):
+        # the bridge's own timers (ACK timeouts and retries, loiter retries, the fallback
+        # loiter's refresh) run on the wall clock scaled by the pace: unpaced, a simulated
+        # fade would outlast them many times over
+        speedup = LINK_SPEEDUP
     opts = FlightOptions(
         profile=args.profile,
-        speedup=0.0 if math.isinf(args.speedup) else args.speedup,
+        speedup=0.0 if math.isinf(speedup) else speedup,
         seed=args.seed,
         duration_s=args.duration,
         cut_links=cuts or None,
+        link=link,
     )
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -139,9 +211,69 @@ def run(args: argparse.Namespace) -> int:
     write_report(rep, out)
     for line in rep.summary_lines():
         print(line)
-    print(f"  wrote {out}/flight.tlog, plan.json, report.json, report.png")
+    wrote = "flight.tlog, plan.json, report.json, report.png"
+    if opts.link is not None:
+        write_link_report(out / "link.json", opts.link, rec)
+        for line in link_summary_lines(opts.link, rec):
+            print(line)
+        wrote += ", link.json"
+    print(f"  wrote {out}/{wrote}")
     sys.stdout.flush()
     return rep.exit_code
+
+
+def link_report(link: Any, rec: Any) -> dict[str, Any]:
+    """JSON-ready account of an impaired-link flight: the impairment, what each relay did
+    (counts, fades, delivery gaps, simulation seconds) and the failsafe losses it caused."""
+    import dataclasses
+
+    return {
+        "schema": "skyform.link-report/1",
+        "impairment": dataclasses.asdict(link),
+        "mean_loss": link.mean_loss,
+        "vehicles": {
+            vid: {
+                "forwarded": st.forwarded,
+                "dropped": st.dropped,
+                "duplicated": st.duplicated,
+                "reordered": st.reordered,
+                "fades": [[round(a, 3), round(b, 3)] for a, b in st.fades],
+                "gaps": [[d, round(a, 3), round(b, 3)] for d, a, b in st.gaps],
+            }
+            for vid, st in rec.relays.items()
+        },
+        "losses": [
+            {
+                "vehicle": ev.vehicle,
+                "kind": ev.kind,
+                "reason": ev.reason,
+                "t_s": ev.vehicle_t_s,
+                "loitered": ev.loitered,
+            }
+            for ev in rec.losses
+        ],
+    }
+
+
+def write_link_report(path: Path, link: Any, rec: Any) -> None:
+    """Write :func:`link_report` atomically."""
+    import json
+
+    from mission.atomic import write_text
+
+    write_text(path, json.dumps(link_report(link, rec), indent=1, allow_nan=False) + "\n")
+
+
+def link_summary_lines(link: Any, rec: Any) -> list[str]:
+    """What the impaired link did, for the terminal."""
+    down = sum(st.dropped["down"] for st in rec.relays.values())
+    sent = down + sum(st.forwarded["down"] for st in rec.relays.values())
+    fades = sum(len(st.fades) for st in rec.relays.values())
+    out = [f"  link: {link.describe()}: {down}/{sent} downlink datagrams lost, {fades} fade(s)"]
+    for ev in rec.losses:
+        at = f" at t = {ev.vehicle_t_s:.1f} s" if ev.vehicle_t_s is not None else ""
+        out.append(f"  link: vehicle {ev.vehicle} failsafe{at}: {ev.reason}")
+    return out
 
 
 def register(sub: Any) -> None:
@@ -162,7 +294,8 @@ def register(sub: Any) -> None:
         type=_speedup,
         default=math.inf,
         metavar="X",
-        help="pace at X times real time (default: as fast as possible)",
+        help="pace at X times real time (default: as fast as possible; with --link-* "
+        f"options {LINK_SPEEDUP:g}x, so the bridge's timers keep pace with the simulated link)",
     )
     p.add_argument("--out", metavar="DIR", help="output folder (default ./out/<mission name>)")
     p.add_argument(
@@ -186,6 +319,45 @@ def register(sub: Any) -> None:
         metavar="ID@T",
         help="cut vehicle ID's downlink at plan time T s to exercise the failsafe loiter "
         "(repeatable; default: the mission's own scheduled losses)",
+    )
+    g = p.add_argument_group(
+        "link faults",
+        "put a lossy radio (sim.relay.UdpRelay, on the simulation clock) between the bridge and "
+        "every vehicle; any of these turns it on",
+    )
+    g.add_argument(
+        "--link-loss",
+        type=_probability,
+        metavar="P",
+        help="drop each datagram with probability P in [0, 1), each direction",
+    )
+    g.add_argument(
+        "--link-delay-ms", type=_milliseconds, metavar="D", help="one-way delay, ms (>= 0)"
+    )
+    g.add_argument(
+        "--link-jitter-ms",
+        type=_milliseconds,
+        metavar="J",
+        help="extra uniform random delay 0..J ms (reorders datagrams)",
+    )
+    g.add_argument(
+        "--link-dup", type=_probability, metavar="P", help="deliver a datagram twice, probability P"
+    )
+    g.add_argument(
+        "--link-reorder",
+        type=_probability,
+        metavar="P",
+        help="hold a datagram back 50 ms so later ones overtake it, probability P",
+    )
+    g.add_argument(
+        "--link-burst",
+        type=_fade,
+        metavar="LEN_S[/EVERY_S]",
+        help="fades (Gilbert-Elliott): the link goes down both ways for LEN_S s on average, "
+        "every EVERY_S s on average (default 30)",
+    )
+    g.add_argument(
+        "--link-seed", type=int, default=0, metavar="N", help="seed of the link faults (default 0)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
