@@ -10,7 +10,9 @@ is a bug: one ``internal error`` line and exit code 3.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -62,6 +64,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("skyform: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`skyform verify P | head`): not our error
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # as a shell reports SIGPIPE
     except Exception as e:  # a bug, not bad input: one line, never a traceback
         msg = " ".join(str(e).split())[:300]
         print(f"skyform {args.verb}: internal error: {type(e).__name__}: {msg}", file=sys.stderr)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import stat
 from dataclasses import fields as dc_fields
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -147,7 +148,7 @@ class Vehicle(_Model):
     envelope: EnvelopeIn | None = None
     initial: Initial
     link: Annotated[str, Field(min_length=1, max_length=256)]
-    signing_key_file: Annotated[str, Field(min_length=1)] | None = None
+    signing_key_file: Annotated[str, Field(min_length=1, max_length=4095)] | None = None
 
 
 class Turbulence(_Model):
@@ -230,8 +231,18 @@ class Shape(_Model):
     offsets: dict[str, Slot]
 
 
+#: Smallest planning step, s: 20 Hz is finer than any autopilot's guidance loop needs (plans are
+#: resampled for the trackers); below it planning time and plan size only grow.
+DT_MIN_S = 0.05
+#: Most planning steps a mission may ask for (``duration_max_s / dt_s``): an hour at 0.1 s.
+#: Planning runs ~1-3 ms per step, so this bounds ``skyform plan`` to a minute or two and the
+#: plan file to well under :data:`mission.planfile.MAX_PLAN_BYTES` for any fleet size validate
+#: accepts.
+MAX_STEPS = 36_000
+
+
 class _Timed(_Model):
-    dt_s: Annotated[float, Field(ge=0.01, le=2.0)]
+    dt_s: Annotated[float, Field(ge=DT_MIN_S, le=2.0)]
     duration_max_s: Annotated[float, Field(gt=0, le=86400)]
 
 
@@ -477,7 +488,8 @@ MISSION_TYPES = (
 class MissionFile(_Model):
     """A whole mission file (the top-level mapping)."""
 
-    name: Annotated[str, Field(min_length=1, max_length=128)]
+    # the name becomes a folder name (./out/<name>): no separators, no "..", no control bytes
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")]
     origin: Origin
     vehicles: Annotated[list[Vehicle], Field(min_length=1, max_length=254)]
     wind: Wind | None = None
@@ -560,6 +572,11 @@ def _message(err: dict[str, Any], data: Any) -> tuple[tuple[Any, ...], str]:
         return loc, (
             "must be 1-32 characters of A-Z a-z 0-9 _ -, starting with a letter or digit, "
             f"got {_short(err.get('input'))}"
+        )
+    if kind == "string_pattern_mismatch" and loc == ("name",):
+        return loc, (
+            "must be 1-128 characters of A-Z a-z 0-9 . _ -, starting with a letter or digit "
+            f"(it names the output folder ./out/<name>), got {_short(err.get('input'))}"
         )
     if kind == "too_short":
         ctx = err.get("ctx", {})
@@ -711,12 +728,45 @@ def _check_vehicle(i: int, v: Vehicle, base_dir: Path) -> Found:
             )
     found += _check_link((*at, "link"), v.link)
     if v.signing_key_file is not None:
-        key = base_dir / v.signing_key_file
-        if not key.is_file():
-            found.append(((*at, "signing_key_file"), f"no such file: {key}"))
-        elif not os.access(key, os.R_OK):
-            found.append(((*at, "signing_key_file"), f"cannot read {key}"))
+        msg = _key_file_problem(base_dir, v.signing_key_file)
+        if msg:
+            found.append(((*at, "signing_key_file"), msg))
     return found
+
+
+#: Largest signing key file read, bytes (a key is 32 raw bytes or 64 hex characters).
+MAX_KEY_BYTES = 4096
+
+
+def _key_file_problem(base_dir: Path, name: str) -> str | None:
+    """Why ``name`` (relative to ``base_dir``) is not a usable signing key file, or None.
+
+    The key is read here, as the bridge and the SITL will read it, so that a bad key is bad
+    input before anything is planned, flown or written.
+    """
+    from autopilot_bridge.signing import SigningKeyError, load_key
+
+    shown = name if len(name) <= 60 else name[:57] + "..."
+    if "\0" in name:
+        return f"{shown!r}: path contains a NUL byte"
+    key = base_dir / name
+    try:
+        st = key.stat()
+    except FileNotFoundError:
+        return f"no such file: {key if len(str(key)) <= 200 else shown}"
+    except OSError as e:  # e.g. a name longer than the OS allows
+        return f"{shown!r}: cannot use this path: {e.strerror or e}"
+    if stat.S_ISDIR(st.st_mode):
+        return f"{key} is a directory, expected a key file"
+    if not stat.S_ISREG(st.st_mode):
+        return f"{key} is not a regular file (a FIFO or device), expected a key file"
+    if st.st_size > MAX_KEY_BYTES:
+        return f"{key} is {st.st_size} bytes: a signing key is 32 raw bytes or 64 hex characters"
+    try:
+        load_key(key)
+    except SigningKeyError as e:
+        return str(e)
+    return None
 
 
 def _check_vehicle_parts(i: int, rv: Any) -> Found:
@@ -740,12 +790,57 @@ def _check_vehicle_parts(i: int, rv: Any) -> Found:
     return _check_envelope((*at, "envelope"), env.given(), base)
 
 
+#: host spellings that all mean this machine (a listener on 0.0.0.0 takes 127.0.0.1's port too)
+_LOCAL_HOSTS = {"", "localhost", "127.0.0.1", "0.0.0.0", "::1", "[::1]", "::", "[::]"}
+
+
+def _link_key(link: str) -> tuple[str, str, int] | None:
+    """What a link occupies: (transport, host, port) or ("serial", device, 0); None if bad."""
+    try:
+        c = parse_connection(link)
+    except ValueError:
+        return None
+    if c.kind == "serial":
+        return ("serial", c.device, 0)
+    host = c.host.lower()
+    host = "local" if host in _LOCAL_HOSTS or host.startswith("127.") else host
+    return ("tcp" if c.kind.startswith("tcp") else "udp", host, c.port)
+
+
+def _check_shared_links(vehicles: list[Vehicle | None]) -> Found:
+    """Two vehicles on one connection (same port or serial device) would share one socket."""
+    found: Found = []
+    first: dict[tuple[str, str, int], int] = {}
+    for i, v in enumerate(vehicles):
+        key = _link_key(v.link) if v is not None else None
+        if key is None or v is None:
+            continue
+        j = first.setdefault(key, i)
+        if j != i:
+            other = vehicles[j]
+            assert other is not None
+            what = f"device {key[1]}" if key[0] == "serial" else f"{key[0].upper()} port {key[2]}"
+            found.append(
+                (
+                    ("vehicles", i, "link"),
+                    f"vehicles {other.id!r} (vehicles.{j}.link) and {v.id!r} share {what} "
+                    f"({other.link} / {v.link}): each vehicle needs its own link",
+                )
+            )
+    return found
+
+
 def _check_link(loc: tuple[Any, ...], link: str) -> Found:
     try:
         parse_connection(link)
     except ValueError as e:
         return [(loc, str(e))]
     return []
+
+
+#: Smallest distance between two slots of a formation shape, m (docs/mission-format.md;
+#: ``skyform verify`` checks the plan's slots against the same number).
+MIN_SLOT_SPACING_M = 1.0
 
 
 def _check_offsets(loc: tuple[Any, ...], offsets: dict[str, Slot], ids: list[str]) -> Found:
@@ -759,16 +854,32 @@ def _check_offsets(loc: tuple[Any, ...], offsets: dict[str, Slot], ids: list[str
     slots = [(k, s) for k, s in offsets.items() if k in ids]
     for j, (ka, a) in enumerate(slots):
         for kb, b in slots[j + 1 :]:
-            # 1 cm: the seed's ground robots fly at 0.5 m spacing; the planner enforces the
-            # real minimum separation (planner.reconfiguration)
-            if math.hypot(a.forward_m - b.forward_m, a.right_m - b.right_m) < 0.01:
-                found.append(((*loc, kb), f"same slot as vehicle {ka} (closer than 1 cm)"))
+            # the documented minimum (docs/mission-format.md); the planner enforces the real
+            # separation during shape changes (planner.reconfiguration)
+            d = math.hypot(a.forward_m - b.forward_m, a.right_m - b.right_m)
+            if d < MIN_SLOT_SPACING_M:
+                found.append(
+                    (
+                        (*loc, kb),
+                        f"slot {d:g} m from vehicle {ka}'s: slots must be at least "
+                        f"{MIN_SLOT_SPACING_M:g} m apart",
+                    )
+                )
     return found
 
 
 def _check_mission(m: Any, ids: list[str] | None, n_vehicles: int | None) -> Found:
     found: Found = []
     at = ("mission",)
+    if isinstance(m, _Timed) and m.duration_max_s / m.dt_s > MAX_STEPS:
+        found.append(
+            (
+                (*at, "duration_max_s"),
+                f"{m.duration_max_s:g} s at dt_s {m.dt_s:g} s is "
+                f"{m.duration_max_s / m.dt_s:.0f} planning steps, more than the {MAX_STEPS} "
+                "allowed: shorten duration_max_s or raise dt_s",
+            )
+        )
     if isinstance(m, RigidFormation) and ids is not None:
         found += _check_offsets((*at, "offsets"), m.offsets, ids)
     elif isinstance(m, Reconfiguration):
@@ -1151,6 +1262,7 @@ def _semantic(data: dict[str, Any], base_dir: Path) -> Found:
                     msg = f"duplicate sysid {sid} (also vehicles.{first_sysid[sid]})"
                     found.append((("vehicles", i, "sysid"), msg))
                 first_sysid.setdefault(sid, i)
+    found += _check_shared_links(vehicles)
     ids_ok = isinstance(raw, list) and all(v is not None for v in vehicles) and vehicles
     ids = [v.id for v in vehicles if v is not None] if ids_ok else None
     rm = data.get("mission")

@@ -100,6 +100,7 @@ MISSION_UNITS: dict[str, str] = {
     "los": "rad",
     "between": "1",
     "slot_distance": "m",
+    "slot_spacing": "m",
     "corridor": "m",
     "spacing": "m",
 }
@@ -129,6 +130,8 @@ class Worst:
         residual: for consistency checks, the residual at the worst step, ``tol - margin``
             (``nan`` for envelope checks).
         first_t_s: time of the first failing sample (``nan`` when none fails).
+        not_applied: why a required check could not be applied ('' when it was); such a check
+            is not ok: a plan is compliant only when every check that applies to it ran.
     """
 
     name: str
@@ -139,14 +142,24 @@ class Worst:
     count: int
     residual: float = math.nan
     first_t_s: float = math.nan
+    not_applied: str = ""
+
+    @classmethod
+    def skipped(cls, name: str, why: str) -> Worst:
+        """A required check that could not be applied, and why (never ok)."""
+        return cls(
+            name, math.nan, MISSION_UNITS.get(name, ""), math.nan, math.nan, 0, not_applied=why
+        )
 
     @property
     def ok(self) -> bool:
-        """True when no sample fails this check."""
-        return self.count == 0
+        """True when the check was applied and no sample fails it."""
+        return self.count == 0 and not self.not_applied
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (infinite margins become ``null``)."""
+        if self.not_applied:
+            return {"applied": False, "not_applied": self.not_applied, "ok": False}
         d: dict[str, Any] = {
             "margin": _finite_or_none(self.margin),
             "unit": self.unit,
@@ -238,6 +251,11 @@ class Verdict:
         rows = [("track", "check", "worst", "unit", "at t [s]", "tol", "fails", "first [s]", "")]
         for t in self.tracks:
             for w in [*t.envelope, *t.consistency, *t.mission]:
+                if w.not_applied:
+                    rows.append(
+                        (t.id, w.name, f"not applied: {w.not_applied}", *[""] * 5, "NOT APPLIED")
+                    )
+                    continue
                 if not math.isnan(w.residual):  # consistency: the residual, against its tol
                     worst = f"residual {w.residual:.3g}"
                 elif math.isinf(w.margin):
@@ -263,12 +281,19 @@ class Verdict:
         ]
         lines.insert(1, "-" * len(lines[0]))
         n_bad = sum(not t.ok for t in self.tracks)
-        verdict = (
-            f"COMPLIANT: {len(self.tracks)} track(s), every sample inside its envelope, "
-            "the plan consistent"
-            if self.ok
-            else f"VIOLATION: {n_bad} of {len(self.tracks)} track(s) fail"
-        )
+        skipped = sorted({w.name for t in self.tracks for w in t.mission if w.not_applied})
+        if self.ok:
+            verdict = (
+                f"COMPLIANT: {len(self.tracks)} track(s), every sample inside its envelope, "
+                "the plan consistent"
+            )
+        elif skipped:
+            verdict = (
+                f"NOT COMPLIANT: {n_bad} of {len(self.tracks)} track(s) fail or could not be "
+                f"fully checked (not applied: {', '.join(skipped)})"
+            )
+        else:
+            verdict = f"VIOLATION: {n_bad} of {len(self.tracks)} track(s) fail"
         return "\n".join([f"plan {self.source} (mission {self.mission})", *lines, verdict])
 
 
@@ -558,15 +583,32 @@ def line_of_sight(
     return t, np.arctan2(cross, dot), dot / np.einsum("ij,ij->i", q, q)
 
 
-def _radar_rows(plan: Plan, phantom: Track) -> dict[str, list[Worst]]:
+def _radar_rows(plan: Plan, phantom: Track | None) -> dict[str, list[Worst]]:
     radars = plan.extras.get("radars")
-    if not isinstance(radars, list) or len(radars) != len(plan.vehicles):
-        return {}
+    why = ""
+    if phantom is None:
+        why = "the plan has radars but no phantom track"
+    elif radars is None:
+        why = "the plan has a phantom but no radars block"
+    elif not isinstance(radars, list) or len(radars) != len(plan.vehicles):
+        why = "the plan's radars block is not one {north_m, east_m, up_m} per vehicle"
+    if why:
+        return {
+            v.id: [Worst.skipped("los", why), Worst.skipped("between", why)] for v in plan.vehicles
+        }
+    assert phantom is not None and isinstance(radars, list)
     out: dict[str, list[Worst]] = {}
     for v, rd in zip(plan.vehicles, radars, strict=True):
-        radar = (float(rd["north_m"]), float(rd["east_m"]), float(rd["up_m"]))
+        try:
+            radar = (float(rd["north_m"]), float(rd["east_m"]), float(rd["up_m"]))
+        except (KeyError, TypeError, ValueError):
+            why = "its radar is not {north_m, east_m, up_m}"
+            out[v.id] = [Worst.skipped("los", why), Worst.skipped("between", why)]
+            continue
         t, ang, lam = line_of_sight(radar, v.track, phantom)
         if t.size == 0:
+            why = "no sample time in common with the phantom"
+            out[v.id] = [Worst.skipped("los", why), Worst.skipped("between", why)]
             continue
         out[v.id] = [
             _residual_row("los", t, ang, LOS_TOL_RAD),
@@ -704,15 +746,81 @@ def _corridor_rows(plan: Plan) -> dict[str, list[Worst]]:
     return out
 
 
+def _shapes(plan: Plan) -> list[dict[str, tuple[float, float]]] | None:
+    """Every formation shape of the plan ({id: (forward, right)}), None when unreadable."""
+    shapes = plan.extras.get("offsets", plan.extras.get("shapes"))
+    if not isinstance(shapes, list) or not shapes:
+        return None
+    try:
+        return [
+            {k: (float(o["forward_m"]), float(o["right_m"])) for k, o in sh["offsets"].items()}
+            for sh in shapes
+        ]
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return None
+
+
+def _spacing_rows(plan: Plan, shapes: list[dict[str, tuple[float, float]]]) -> dict[str, Worst]:
+    """Per vehicle: its slot's smallest distance to another slot of the same shape, against
+    :data:`mission.schema.MIN_SLOT_SPACING_M` (the mission format's minimum)."""
+    from mission.schema import MIN_SLOT_SPACING_M
+
+    t0 = (
+        float(plan.vehicles[0].track.t_s[0])
+        if plan.vehicles and len(plan.vehicles[0].track)
+        else 0.0
+    )
+    out: dict[str, Worst] = {}
+    for v in plan.vehicles:
+        best, bad = math.inf, 0
+        for sh in shapes:
+            if v.id not in sh:
+                continue
+            d = min(
+                (
+                    math.hypot(sh[v.id][0] - p[0], sh[v.id][1] - p[1])
+                    for k, p in sh.items()
+                    if k != v.id
+                ),
+                default=math.inf,
+            )
+            best = min(best, d)
+            bad += d < MIN_SLOT_SPACING_M
+        if math.isfinite(best):
+            out[v.id] = Worst(
+                "slot_spacing",
+                best - MIN_SLOT_SPACING_M,
+                "m",
+                t0,
+                0.0,
+                bad,
+                first_t_s=t0 if bad else math.nan,
+            )
+    return out
+
+
 def mission_rows(plan: Plan, phantom: Track | None) -> dict[str, list[Worst]]:
-    """Mission-constraint rows per vehicle id: line of sight, rigid slot distances, or the
-    constraint corridor's bounds."""
-    if phantom is not None:
+    """Mission-constraint rows per vehicle id: line of sight, slot spacing and rigid slot
+    distances, or the constraint corridor's bounds.  A check the plan's kind requires but whose
+    data the plan lacks (radars, phantom, offsets) is a :meth:`Worst.skipped` row: not ok."""
+    if phantom is not None or "radars" in plan.extras:
         return _radar_rows(plan, phantom)
     if isinstance(plan.extras.get("corridor"), dict):
         return _corridor_rows(plan)
+    out: dict[str, list[Worst]] = {}
+    shapes = _shapes(plan)
+    if shapes is None:
+        if "formation" in plan.extras:  # a rigid formation or reconfiguration without its slots
+            why = "the plan has a formation block but no readable offsets (its slots)"
+            return {v.id: [Worst.skipped("slot_spacing", why)] for v in plan.vehicles}
+        return out
+    for vid, row in _spacing_rows(plan, shapes).items():
+        out.setdefault(vid, []).append(row)
     slots = _rigid_slots(plan)
-    return _rigid_rows(plan, slots) if slots is not None else {}
+    if slots is not None:
+        for vid, rows in _rigid_rows(plan, slots).items():
+            out.setdefault(vid, []).extend(rows)
+    return out
 
 
 # --- whole tracks and plans -------------------------------------------------------------------

@@ -28,6 +28,13 @@ G0_MPS2 = 9.80665
 FloatArray = NDArray[np.float64]
 
 
+#: Smallest accepted turn-acceleration limit, rad/s^2 (0.06 deg/s per second).  Far below any
+#: real airframe's (0.01-1); below ~1e-15 the planner's turn-rate grid step
+#: ``turn_accel_max dt^2 / 4`` is lost in the rounding of a heading, and its backup law's
+#: feasibility check fails (an AssertionError in ``planner.problem`` before this floor).
+TURN_ACCEL_MIN_RPS2 = 1e-3
+
+
 @dataclass(frozen=True)
 class Envelope:
     """Limits a vehicle must respect. SI units; names carry them at the boundary.
@@ -105,6 +112,12 @@ class Envelope:
         ):
             if vals[name] <= 0:
                 out.append(f"{name}: must be > 0, got {vals[name]}")
+        if 0 < self.turn_accel_max_rps2 < TURN_ACCEL_MIN_RPS2:
+            out.append(
+                f"turn_accel_max_rps2: must be >= {TURN_ACCEL_MIN_RPS2:g} rad/s^2, got "
+                f"{self.turn_accel_max_rps2:g} (an aircraft that cannot change its turn rate "
+                "faster cannot turn; the planner's turn-rate steps would vanish in rounding)"
+            )
         if not 0 < self.flight_path_angle_max_rad < math.radians(60):
             out.append(
                 "flight_path_angle_max_rad: must be in (0, 60 deg), got "

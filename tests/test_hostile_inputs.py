@@ -184,3 +184,167 @@ def test_plan_outputs_honour_the_umask(tmp_path: Path, umask: int, mode: int) ->
     assert res.returncode == 0, res.stderr
     for f in ("p.json", "p.png"):
         assert stat.S_IMODE((tmp_path / f).stat().st_mode) == mode, f
+
+
+# --- mission fields that end up in paths, sockets and keys --------------------------------------
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "form\\0x", "a/b", ".hidden", "x" * 129])
+def test_unsafe_mission_names_are_refused(tmp_path: Path, name: str) -> None:
+    text = FAST.replace("name: formation_c172p_4", f'name: "{name}"')
+    p = write(tmp_path, "m.yaml", text)
+    res = cli("validate", str(p), cwd=tmp_path)
+    bad_input(res, "m.yaml:2: name: must be 1-128 characters of A-Z a-z 0-9 . _ -")
+
+
+def test_sim_never_writes_outside_out_for_an_escaping_name(tmp_path: Path) -> None:
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    p = write(work, "m.yaml", FAST.replace("name: formation_c172p_4", 'name: "../../escaped"'))
+    before = listing(tmp_path)
+    res = cli("sim", str(p), "--quiet", cwd=work)
+    bad_input(res, "name")
+    assert listing(tmp_path) == before  # no tmp/escaped, no ./out
+
+
+def test_a_300_character_signing_key_file_is_bad_input(tmp_path: Path) -> None:
+    text = FAST.replace(
+        "link: udpout:127.0.0.1:14561",
+        "link: udpout:127.0.0.1:14561\n    signing_key_file: " + "k" * 300,
+    )
+    p = write(tmp_path, "m.yaml", text)
+    res = cli("validate", str(p), cwd=tmp_path)
+    bad_input(res, "m.yaml:10: vehicles.0.signing_key_file:", "File name too long")
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (b"not a key\n", "signing key must be 32 raw bytes or 64 hex characters"),
+        (b"z" * 64, "signing key must be 32 raw bytes or 64 hex characters"),
+    ],
+)
+def test_sim_with_a_bad_key_fails_before_writing_anything(
+    tmp_path: Path, content: bytes, needle: str
+) -> None:
+    (tmp_path / "a.key").write_bytes(content)
+    text = FAST.replace(
+        "link: udpout:127.0.0.1:14561", "link: udpout:127.0.0.1:14561\n    signing_key_file: a.key"
+    )
+    p = write(tmp_path, "m.yaml", text)
+    before = listing(tmp_path)
+    res = cli("sim", str(p), "--quiet", "--out", "o", cwd=tmp_path)
+    bad_input(res, "vehicles.0.signing_key_file", needle)
+    assert listing(tmp_path) == before  # no o/plan.json
+
+
+def test_a_fifo_as_signing_key_is_refused_without_blocking(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "a.key")
+    text = FAST.replace(
+        "link: udpout:127.0.0.1:14561", "link: udpout:127.0.0.1:14561\n    signing_key_file: a.key"
+    )
+    p = write(tmp_path, "m.yaml", text)
+    res = cli("validate", str(p), cwd=tmp_path, timeout=60)
+    bad_input(res, "vehicles.0.signing_key_file", "not a regular file")
+
+
+@pytest.mark.parametrize(
+    "other",
+    ["udpout:127.0.0.1:14561", "udpout:localhost:14561", "udpin:0.0.0.0:14561"],
+)
+def test_two_vehicles_on_one_link_are_refused(tmp_path: Path, other: str) -> None:
+    p = write(tmp_path, "m.yaml", FAST.replace("udpout:127.0.0.1:14562", other))
+    res = cli("validate", str(p), cwd=tmp_path)
+    bad_input(res, "m.yaml:14: vehicles.1.link:", "'a'", "'b'", "vehicles.0.link", "port 14561")
+
+
+def test_same_port_on_different_hosts_is_fine(tmp_path: Path) -> None:
+    p = write(tmp_path, "m.yaml", FAST.replace("udpout:127.0.0.1:14562", "udpout:10.0.0.2:14561"))
+    res = cli("validate", str(p), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+
+
+# --- slot spacing: the documented 1 m, in validate and in verify --------------------------------
+
+CLOSE = FAST.replace(
+    "c: {forward_m: -50, right_m: 50}", "c: {forward_m: -50, right_m: -49.5}"
+).replace("{north_m: -50, east_m: 50, up_m", "{north_m: -50, east_m: -49.5, up_m")
+
+
+def test_slots_closer_than_1_m_are_refused_by_validate(tmp_path: Path) -> None:
+    p = write(tmp_path, "m.yaml", CLOSE)
+    res = cli("validate", str(p), cwd=tmp_path)
+    bad_input(res, "mission.offsets.c:", "0.5 m from vehicle b", "at least 1 m apart")
+    ok = write(tmp_path, "ok.yaml", CLOSE.replace("-49.5", "-49"))  # exactly 1 m: allowed
+    assert cli("validate", str(ok), cwd=tmp_path).returncode == 0
+
+
+def test_verify_refuses_a_plan_whose_slots_are_closer_than_1_m(tmp_path: Path) -> None:
+    import json
+
+    ok = write(tmp_path, "ok.yaml", CLOSE.replace("-49.5", "-49"))
+    assert cli("plan", str(ok), "-o", "p.json", cwd=tmp_path).returncode == 0
+    d = json.loads((tmp_path / "p.json").read_text())
+    d["offsets"][0]["offsets"]["c"]["right_m"] = -49.5  # as a planner at 1 cm would have made
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    res = cli("verify", "bad.json", cwd=tmp_path)
+    assert res.returncode == 1, res.stdout + res.stderr
+    assert "slot_spacing" in res.stdout and "VIOLATION" in res.stdout
+    good = cli("verify", "p.json", cwd=tmp_path)
+    assert good.returncode == 0 and "slot_spacing" in good.stdout
+
+
+# --- planning limits ----------------------------------------------------------------------------
+
+
+def test_tiny_turn_acceleration_is_bad_input_not_an_assertion(tmp_path: Path) -> None:
+    text = FAST.replace(
+        "link: udpout:127.0.0.1:14561",
+        "link: udpout:127.0.0.1:14561\n    envelope: {turn_accel_max_rps2: 1.0e-300}",
+    )
+    p = write(tmp_path, "m.yaml", text)
+    res = cli("plan", str(p), "-o", "p.json", cwd=tmp_path)
+    bad_input(res, "vehicles.0.envelope.turn_accel_max_rps2", "must be >= 0.001")
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_dt_below_the_documented_floor_is_refused(tmp_path: Path) -> None:
+    p = write(tmp_path, "m.yaml", FAST.replace("dt_s: 0.5", "dt_s: 0.01"))
+    res = cli("plan", str(p), "-o", "p.json", cwd=tmp_path, timeout=60)  # before: 145 s
+    bad_input(res, "mission.dt_s", "0.05")
+
+
+def test_too_many_planning_steps_are_refused(tmp_path: Path) -> None:
+    text = FAST.replace("dt_s: 0.5", "dt_s: 0.05").replace(
+        "duration_max_s: 600", "duration_max_s: 86400"
+    )
+    p = write(tmp_path, "m.yaml", text)
+    res = cli("plan", str(p), "-o", "p.json", cwd=tmp_path, timeout=60)
+    bad_input(res, "mission.duration_max_s", "1728000 planning steps", "36000")
+
+
+# --- checks that cannot be applied do not pass --------------------------------------------------
+
+
+def test_verify_a_radar_plan_without_radars_is_not_compliant(tmp_path: Path) -> None:
+    import json
+
+    m = ROOT / "examples" / "radar_deception_c172p_4.yaml"
+    assert cli("plan", str(m), "-o", "r.json", cwd=tmp_path).returncode == 0
+    assert cli("verify", "r.json", cwd=tmp_path).returncode == 0
+    d = json.loads((tmp_path / "r.json").read_text())
+    del d["radars"]
+    d["vehicles"][1]["east_m"] = [x + 500.0 for x in d["vehicles"][1]["east_m"]]  # off its LOS
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    res = cli("verify", "bad.json", cwd=tmp_path)
+    assert res.returncode == 1, res.stdout + res.stderr  # before: 0, COMPLIANT
+    assert "not applied: the plan has a phantom but no radars block" in res.stdout
+    assert res.stdout.strip().splitlines()[-1].startswith("NOT COMPLIANT")
+    js = cli("verify", "bad.json", "--json", cwd=tmp_path)
+    rep = json.loads(js.stdout)
+    assert rep["compliant"] is False
+    assert rep["tracks"][0]["mission"]["los"] == {
+        "applied": False,
+        "not_applied": "the plan has a phantom but no radars block",
+        "ok": False,
+    }

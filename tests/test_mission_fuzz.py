@@ -27,6 +27,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mission.cli import main
+from mission.schema import DT_MIN_S
 from planner.airframes import AIRFRAMES
 
 SETTINGS = settings(
@@ -100,7 +101,7 @@ def valid_missions(draw: st.DrawFn) -> dict[str, Any]:
                 v["envelope"] = copy.deepcopy(v0["envelope"])
             v["initial"]["airspeed_mps"] = v0["initial"]["airspeed_mps"]
         m = d["mission"]
-        m["dt_s"] = draw(st.floats(0.01, 2.0))
+        m["dt_s"] = draw(st.floats(DT_MIN_S, 2.0))
         m["cruise_mps"] = draw(st.floats(1, 100))
         if draw(st.booleans()):
             d["wind"] = (

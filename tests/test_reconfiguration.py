@@ -88,7 +88,7 @@ def test_example_changes_shape_feasibly_and_keeps_separation():
     assert e_pos <= 1.0 and e_head <= 1.0, (e_pos, e_head)
     form = plan.extras["formation"]
     min_sep = form["min_separation_m"]
-    assert min_sep == pytest.approx(0.25)
+    assert min_sep == pytest.approx(0.5)  # half the smallest slot spacing, 1 m
     d = pair_distances(positions(plan))
     assert float(d.min()) >= min_sep - 1e-9
     # every shape was flown: at the end the structure holds the last shape exactly

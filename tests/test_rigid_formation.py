@@ -152,7 +152,7 @@ def test_outer_member_limits_the_formation_turn():
     assert vi[outer] > env.v_max_mps or np.min(vi) / u < env.r_min_m
     plan = plan_mission(spec, distributed=False)
     u_flown = plan.extras["planning"]["max_abs_structure_turn_rate_rps"]
-    assert 0.2 * single < u_flown <= form
+    assert 0.5 * form < u_flown <= form  # it turns, at up to its (outer-member) limit
     w_max = max(float(np.max(np.abs(x.track.turn_rate_rps))) for x in plan.vehicles)
     assert w_max < single
 
@@ -248,7 +248,7 @@ def test_plan_cli_writes_a_verified_plan(tmp_path):
 def test_plan_cli_rejects_an_infeasible_start(tmp_path):
     text = (EXAMPLES / "formation_6.yaml").read_text()
     bad = text.replace(
-        "initial: {north_m: -0.5, east_m: 0.5,", "initial: {north_m: -0.2, east_m: 0.5,"
+        "initial: {north_m: -1, east_m: 1,", "initial: {north_m: -0.4, east_m: 1,"
     )
     assert bad != text
     m = tmp_path / "bad.yaml"

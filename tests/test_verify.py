@@ -289,7 +289,10 @@ def test_phantom_is_checked_against_its_own_envelope(
     extras = {"phantom": {**good.to_dict(), "envelope": phantom_env.to_dict()}}
     ok_plan = Plan(plan.mission, plan.origin, DT, plan.vehicles, extras)
     rc, rep = _report(tmp_path, ok_plan, capsys)
-    assert rc == 0 and rep["tracks"][-1]["kind"] == "phantom"
+    assert rep["tracks"][-1]["kind"] == "phantom" and rep["tracks"][-1]["compliant"]
+    # no radars in this plan: the line-of-sight checks cannot be applied, so it is not compliant
+    assert rc == 1
+    assert all(not t["mission"]["los"]["applied"] for t in rep["tracks"][:-1])
     # 0.09 rad/s at 400 m/s: radius 4444 m < 5000 m (turned into within turn_accel limits)
     w = np.concatenate([np.zeros(20), ramp(0.0, 0.09, 0.009, DT)])
     w = np.concatenate([w, np.full(n - w.size, 0.09)])
@@ -300,7 +303,7 @@ def test_phantom_is_checked_against_its_own_envelope(
     ph = rep["tracks"][-1]
     assert ph["id"] == "phantom" and not ph["compliant"]
     assert not ph["envelope"]["radius"]["ok"]
-    assert all(t["compliant"] for t in rep["tracks"][:-1])
+    assert all(all(w["ok"] for w in t["envelope"].values()) for t in rep["tracks"][:-1])
 
 
 # --- kinematic consistency ---------------------------------------------------------------------
