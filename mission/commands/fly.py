@@ -202,6 +202,11 @@ def run(args: argparse.Namespace) -> int:
 
     # every pymavlink connection string (UDP, TCP, serial,BAUD): validation checked the syntax
     spec = load_mission(args.mission)
+    if args.confirm:  # the outputs are checked before anything is planned or opened
+        from mission.outputs import check_output_dir
+
+        where = Path(args.out) if args.out else Path("out") / f"{spec.name}-fly"
+        check_output_dir(where, "--out", ("flight.tlog", "plan.json", "report.json"))
     plan = plan_or_fail(spec, args.mission)
     if plan.extras.get("planning", {}).get("completed") is False:
         # real aircraft do not fly a plan that gives up at the time limit (an orbit that never
@@ -235,6 +240,8 @@ def run(args: argparse.Namespace) -> int:
             (f"vehicles.{i}.link" for i, v in enumerate(spec.vehicles) if v.link in str(e)),
             "vehicles.link",
         )
+        if made_out and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # nothing was flown: leave no empty folder behind
         raise InputError(Problem(args.mission, 0, at, str(e))) from None
     logs: dict[str, Any] = {}
     t0 = math.nan
