@@ -164,8 +164,9 @@ def run(args: argparse.Namespace) -> int:
     spec = load_mission(args.mission)
     check_links(spec, args.mission)
     out = Path(args.out) if args.out else Path("out") / spec.name
-    if out.exists() and not out.is_dir():
-        raise InputError(Problem(str(out), 0, "--out", "exists and is not a directory"))
+    from mission.outputs import check_output_dir  # before planning: the outputs can be written
+
+    check_output_dir(out, "--out", ("flight.tlog", "plan.json", "report.json", "report.png"))
     plan = plan_or_fail(spec, args.mission)
     ids = [v.id for v in spec.vehicles]
     cuts: dict[str, float] = {}
