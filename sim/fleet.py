@@ -10,28 +10,62 @@ seed and the same incoming messages (at the same simulation times) is reproducib
 
 :func:`run_sitl` spreads the vehicles over worker processes (the GIL limits one process to
 about 20 c172p in real time) which pace against one shared wall-clock start and stop together
-on a shared event (Ctrl-C or the duration).
+on a shared event (Ctrl-C, SIGTERM or the duration). The parent owns its workers: SIGINT and
+SIGTERM stop every one of them (their ports are free when :func:`run_sitl` returns), a worker
+also stops when its parent disappears (``PR_SET_PDEATHSIG`` on Linux, and a parent-pid check),
+and a worker that dies is reported by vehicle (:class:`VehicleDiedError`).
 """
 
 from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import multiprocessing.connection as mp_connection
 import os
-import queue
 import select
 import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from pathlib import Path
+from typing import Any
 
 from planner.frames import LocalFrame
 from planner.spec import MissionSpec, VehicleSpec, WindSpec
 from sim.endpoint import MavlinkEndpoint, read_signing_key
 from sim.personality import PERSONALITIES, Personality
 from sim.vehicle import JsbsimVehicle
+
+
+class VehicleStepError(RuntimeError):
+    """A vehicle's simulation step raised (a bug or a diverged flight model).
+
+    Attributes:
+        vehicle_id: the mission's id of the vehicle.
+    """
+
+    def __init__(self, vehicle_id: str, cause: BaseException) -> None:
+        super().__init__(f"vehicle {vehicle_id}: {type(cause).__name__}: {cause}")
+        self.vehicle_id = vehicle_id
+
+
+class VehicleDiedError(RuntimeError):
+    """One or more SITL vehicles stopped before the fleet did (their worker died or raised).
+
+    Attributes:
+        lines: one line per dead worker, naming its vehicles and the cause.
+        t_s: simulation time the surviving workers reached.
+        summaries: per-vehicle summaries of the workers that finished.
+    """
+
+    def __init__(self, lines: list[str], t_s: float, summaries: list[dict[str, object]]) -> None:
+        super().__init__("; ".join(lines))
+        self.lines = lines
+        self.t_s = t_s
+        self.summaries = summaries
+
 
 #: project JSBSim root (``sim/aircraft/<model>/<model>.xml`` models written for skyform)
 PROJECT_ROOT = Path(__file__).resolve().parent
@@ -149,8 +183,8 @@ class Fleet:
             for v in spec.vehicles:
                 if only is not None and v.id not in only:
                     continue
-                self.vehicles.append(
-                    build_vehicle(
+                try:
+                    sv = build_vehicle(
                         spec,
                         v,
                         seed=seed,
@@ -159,7 +193,9 @@ class Fleet:
                         link=links.get(v.id),
                         initial_mode=initial_mode,
                     )
-                )
+                except OSError as e:  # a port in use: say which vehicle wanted it
+                    raise OSError(e.errno, f"vehicle {v.id}: {e.strerror or e}") from None
+                self.vehicles.append(sv)
         except BaseException:
             self.close()
             raise
@@ -183,15 +219,24 @@ class Fleet:
     def step_period(self) -> None:
         """Advance every vehicle by one service period, then service every endpoint."""
         for sv in self.vehicles:
-            sv.vehicle.step(self.steps)
+            try:
+                sv.vehicle.step(self.steps)
+            except Exception as e:
+                raise VehicleStepError(sv.spec.id, e) from e
         self._n += self.steps
         now = self.time_s
         # a closed endpoint (a cut link) keeps its aircraft flying but leaves the select
         eps = [ep for ep in self._endpoints if not ep.closed]
         # one select for the whole fleet instead of a failing recvfrom per socket
         ready = select.select(eps, [], [], 0)[0] if eps else ()
-        for ep in eps:
-            ep.service(now, ep in ready)
+        for sv in self.vehicles:
+            ep = sv.endpoint
+            if ep.closed:
+                continue
+            try:
+                ep.service(now, ep in ready)
+            except Exception as e:
+                raise VehicleStepError(sv.spec.id, e) from e
 
     def step_until(self, t_s: float) -> None:
         """Advance in whole service periods until the simulation time reaches ``t_s``."""
@@ -242,25 +287,60 @@ def _worker(
     personality: str,
     speedup: float,
     duration_s: float,
-    ready: mp.Queue,
-    stop: mp.Event,
-    go: mp.Event,
-    start_ref: mp.Value,
+    conn: Connection,
+    stop: Any,
+    go: Any,
+    start_ref: Any,
     mode: str | None = None,
 ) -> None:
+    """One worker process: build ``ids``' vehicles, report ("ok", addresses) on ``conn``, wait
+    for ``go``, fly until ``stop`` (or the duration, or the parent's death), report ("done",
+    (t, summaries)); ("error", text) when building failed, ("died", (ids, text)) when flying
+    raised. ``stop`` / ``go`` / ``start_ref`` are lock-free shared values and ``conn`` is this
+    worker's own pipe: a worker killed at any instant cannot leave a lock held that would hang
+    the parent or the other workers."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and sets `stop`
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    parent = os.getppid()
+    _die_with_parent()
+    if os.getppid() != parent:  # the parent is already gone
+        return
     try:
         fleet = Fleet(spec, only=ids, seed=seed, personality=personality, initial_mode=mode)
     except Exception as e:  # report the failure to the parent instead of dying silently
-        ready.put(("error", f"{type(e).__name__}: {e}"))
+        text = e.strerror if isinstance(e, OSError) and e.strerror else f"{type(e).__name__}: {e}"
+        conn.send(("error", text))
         return
-    ready.put(("ok", fleet.addresses()))
-    go.wait()
+    conn.send(("ok", fleet.addresses()))
+    while not go.value:
+        if os.getppid() != parent:
+            fleet.close()
+            return
+        time.sleep(0.005)
+
+    def should_stop() -> bool:
+        return bool(stop.value) or os.getppid() != parent
+
     try:
-        t = fleet.run(speedup, duration_s, stop.is_set, wall_start=start_ref.value)
-        ready.put(("done", (t, fleet.summary())))
+        t = fleet.run(speedup, duration_s, should_stop, wall_start=start_ref.value)
+        conn.send(("done", (t, fleet.summary())))
+    except Exception as e:  # one line to the parent, which names the vehicle and exits 3
+        conn.send(("died", (ids, str(e) if isinstance(e, VehicleStepError) else repr(e))))
+        raise SystemExit(1) from None
     finally:
         fleet.close()
+
+
+def _die_with_parent() -> None:
+    """Linux: SIGTERM this process when its parent dies (PR_SET_PDEATHSIG), so a killed
+    ``skyform sitl`` never leaves workers holding its ports."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass  # not Linux: the parent-pid check in the run loop still stops the worker
 
 
 def run_sitl(
@@ -274,104 +354,147 @@ def run_sitl(
     on_ready: Callable[[dict[str, tuple[str, int]]], None] | None = None,
     initial_mode: str | None = None,
 ) -> tuple[float, list[dict[str, object]]]:
-    """Run a mission's fleet in worker processes until ``duration_s`` or Ctrl-C.
+    """Run a mission's fleet in worker processes until ``duration_s``, Ctrl-C or SIGTERM.
 
-    Returns (simulation time reached, per-vehicle summaries).
+    Returns (simulation time reached, per-vehicle summaries). Every worker has exited (and
+    released its ports) when this returns or raises.
 
     Raises:
-        RuntimeError: a worker failed to build its vehicles (message says why).
+        RuntimeError: a worker failed to build its vehicles (message says why, e.g. the port).
+        VehicleDiedError: a worker died or raised while flying (the others are stopped first).
     """
     ids = [v.id for v in spec.vehicles]
+    sysids = {v.id: v.sysid for v in spec.vehicles}
     n = processes or min(len(ids), os.cpu_count() or 1)
     n = max(1, min(n, len(ids)))
     groups = [ids[i::n] for i in range(n)]
     ctx = mp.get_context("fork") if hasattr(os, "fork") else mp.get_context()
-    ready: mp.Queue = ctx.Queue()
-    stop = ctx.Event()
-    go = ctx.Event()
-    start_ref = ctx.Value("d", 0.0)
-    procs = [
-        ctx.Process(
-            target=_worker,
-            args=(
-                spec,
-                g,
-                seed,
-                personality,
-                speedup,
-                duration_s,
-                ready,
-                stop,
-                go,
-                start_ref,
-                initial_mode,
-            ),
-            daemon=True,
-        )
-        for g in groups
-    ]
-    # Ctrl-C sets a flag instead of raising: a KeyboardInterrupt inside Queue.get can cut a
-    # message in half and leave the pipe unreadable (suspected in a Ctrl-C hang seen under load)
+    # lock-free flags and one pipe per worker (see _worker): SIGKILL-safe
+    stop = ctx.RawValue("b", 0)
+    go = ctx.RawValue("b", 0)
+    start_ref = ctx.RawValue("d", 0.0)
+    procs: list[Any] = []
+    conns: list[Connection] = []
+    # Ctrl-C and SIGTERM set a flag instead of raising: a KeyboardInterrupt inside Queue.get
+    # can cut a message in half and leave the pipe unreadable (suspected in a Ctrl-C hang seen
+    # under load in CI); SIGTERM's default would kill this process and orphan the workers
     interrupted = threading.Event()
-    old_handler = None
+    old_handlers: dict[int, object] = {}
     if threading.current_thread() is threading.main_thread():
-        old_handler = signal.signal(signal.SIGINT, lambda _s, _f: interrupted.set())
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old_handlers[sig] = signal.signal(sig, lambda _s, _f: interrupted.set())
     addresses: dict[str, tuple[str, int]] = {}
     summaries: list[dict[str, object]] = []
+    done_ids: set[str] = set()
+    deaths: list[str] = []
+    reported: set[str] = set()  # vehicles whose death was already described by their worker
     t_reached = 0.0
 
-    def collect(deadline: float) -> None:
+    def handle(kind: str, payload: object) -> None:
         nonlocal t_reached
-        while len(summaries) < len(ids) and time.monotonic() < deadline:
+        if kind == "done":
+            t, summ = payload  # type: ignore[misc]
+            t_reached = max(t_reached, t)
+            summaries.extend(summ)
+            done_ids.update(str(x["id"]) for x in summ)
+        elif kind == "died":
+            dead, why = payload  # type: ignore[misc]
+            reported.update(dead)
+            deaths.append(f"{_vehicles(dead, sysids)} stopped: {why}")
+        elif kind == "error":
+            raise RuntimeError(str(payload))
+
+    def dead_workers() -> list[str]:
+        out = []
+        for p, g in zip(procs, groups, strict=True):
+            if p.is_alive() or p.exitcode is None or set(g) <= done_ids | reported:
+                continue
+            code = p.exitcode
+            how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
+            out.append(f"{_vehicles(g, sysids)} stopped: SITL worker (pid {p.pid}) died, {how}")
+            reported.update(g)
+        return out
+
+    def receive(timeout_s: float) -> list[tuple[str, object]]:
+        """Messages from the workers within ``timeout_s``; a closed pipe is a worker gone."""
+        live = [c for c in conns if not c.closed]
+        out: list[tuple[str, object]] = []
+        for c in mp_connection.wait(live, timeout_s) if live else ():
             try:
-                kind, payload = ready.get(timeout=0.2)
-            except queue.Empty:
+                out.append(c.recv())  # type: ignore[union-attr]
+            except (EOFError, OSError):
+                c.close()  # type: ignore[union-attr]
+        if not live:
+            time.sleep(timeout_s)
+        return out
+
+    def collect(deadline: float) -> None:
+        while len(done_ids) < len(ids) and time.monotonic() < deadline:
+            msgs = receive(0.2)
+            for kind, payload in msgs:
+                handle(kind, payload)
+            deaths.extend(dead_workers())
+            if deaths and not stop.value:
+                return  # a vehicle is gone: stop the others, then report
+            if not msgs:
                 if not any(p.is_alive() for p in procs):
                     return
-                if interrupted.is_set() and not stop.is_set():
+                if interrupted.is_set() and not stop.value:
                     return  # stop the workers first, then collect what they report
-                continue
-            if kind == "done":
-                t, summ = payload
-                t_reached = max(t_reached, t)
-                summaries.extend(summ)
-            elif kind == "error":
-                raise RuntimeError(str(payload))
 
     try:
-        for p in procs:
+        for g in groups:
+            r, w = ctx.Pipe(duplex=False)
+            args = (spec, g, seed, personality, speedup, duration_s, w, stop, go, start_ref)
+            p = ctx.Process(target=_worker, args=(*args, initial_mode), daemon=True)
             p.start()
+            w.close()  # only the worker holds the writing end: its death closes the pipe
+            procs.append(p)
+            conns.append(r)
         t_end = time.monotonic() + 120
         while len(addresses) < len(ids) and not interrupted.is_set():
             if time.monotonic() > t_end:
                 raise RuntimeError("the SITL workers did not start within 120 s")
-            try:
-                kind, payload = ready.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            if kind == "error":
-                raise RuntimeError(str(payload))
-            addresses.update(payload)
+            for kind, payload in receive(0.2):
+                if kind == "error":
+                    raise RuntimeError(str(payload))
+                addresses.update(payload)  # type: ignore[arg-type]
+            died = dead_workers()
+            if died and len(addresses) < len(ids):
+                raise RuntimeError("; ".join(died))
         if not interrupted.is_set():
             if on_ready is not None:
                 on_ready({i: addresses[i] for i in ids})
             start_ref.value = time.monotonic()
-            go.set()
+            go.value = 1
             collect(math.inf)
-        if interrupted.is_set():
-            stop.set()
-            go.set()
+        if interrupted.is_set() or deaths:
+            stop.value = 1
+            go.value = 1
             collect(time.monotonic() + 5.0)
     finally:
-        stop.set()
-        go.set()
+        stop.value = 1
+        go.value = 1
+        for c in conns:
+            c.close()
         for p in procs:
             p.join(timeout=5)
             if p.is_alive():
                 p.terminate()
                 p.join(timeout=2)
-        if old_handler is not None:
-            signal.signal(signal.SIGINT, old_handler)
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=2)
+        for sig, h in old_handlers.items():
+            signal.signal(sig, h)  # type: ignore[arg-type]
+    deaths.extend(dead_workers())
     order = {i: k for k, i in enumerate(ids)}
     summaries.sort(key=lambda s: order.get(str(s["id"]), 0))
+    if deaths:
+        raise VehicleDiedError(deaths, t_reached, summaries)
     return t_reached, summaries
+
+
+def _vehicles(ids: Sequence[str], sysids: dict[str, int]) -> str:
+    names = ", ".join(f"{i} (sysid {sysids.get(i, '?')})" for i in ids)
+    return f"vehicle{'s' if len(ids) > 1 else ''} {names}"

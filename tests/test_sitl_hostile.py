@@ -7,7 +7,13 @@ The vehicle is a real one-vehicle fleet stepped in lock step in this process (wh
 from __future__ import annotations
 
 import math
+import os
+import signal
 import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -299,3 +305,128 @@ def test_a_udpin_vehicle_keeps_its_configured_peer():
         fleet.close()
         gcs.close()
         evil.close()
+
+
+# ------------------------------------------------------------- `skyform sitl` owns its workers
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "formation_c172p_4.yaml"
+
+
+def _mission_file(tmp_path: Path) -> tuple[Path, list[int]]:
+    socks = [_other_socket() for _ in range(4)]
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    text = EXAMPLE.read_text()
+    for i, p in enumerate(ports):
+        text = text.replace(f"udpout:127.0.0.1:1456{i + 1}", f"udpout:127.0.0.1:{p}")
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    return path, ports
+
+
+def _sitl(path: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "mission", "sitl", str(path), "--speedup", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _serving(p: subprocess.Popen) -> list[int]:
+    """Wait for the five start-up lines; the worker pids."""
+    for _ in range(5):
+        assert p.stdout.readline(), p.stderr.read()
+    return [int(x) for x in Path(f"/proc/{p.pid}/task/{p.pid}/children").read_text().split()]
+
+
+def _ports_free(ports: list[int], within_s: float = 5.0) -> bool:
+    t_end = time.monotonic() + within_s
+    while True:
+        try:
+            for port in ports:
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                try:
+                    s.bind(("127.0.0.1", port))
+                finally:
+                    s.close()
+            return True
+        except OSError:
+            if time.monotonic() > t_end:
+                return False
+            time.sleep(0.1)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_a_second_sitl_on_the_same_ports_exits_2_and_sigterm_stops_every_worker(tmp_path):
+    path, ports = _mission_file(tmp_path)
+    first = _sitl(path)
+    try:
+        workers = _serving(first)
+        assert len(workers) == 2
+        second = _sitl(path)
+        try:
+            _out, err = second.communicate(timeout=60)
+        finally:
+            second.kill() if second.poll() is None else None
+        assert second.returncode == 2, err
+        assert f"cannot bind udp 127.0.0.1:{ports[0]}: Address already in use" in err
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        # the first one still serves its vehicles
+        c = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        c.settimeout(5)
+        mav = M.MAVLink(None, srcSystem=GCS_SYSID, srcComponent=190)
+        c.sendto(mav.heartbeat_encode(6, 8, 0, 0, 0).pack(mav), ("127.0.0.1", ports[1]))
+        assert c.recv(65536)
+        c.close()
+        first.send_signal(signal.SIGTERM)
+        out, err = first.communicate(timeout=30)
+    finally:
+        first.kill() if first.poll() is None else None
+    assert first.returncode == 0, err
+    assert "vehicle d: mode FBWA" in out and "Traceback" not in err
+    assert not any(_alive(w) for w in workers)
+    assert _ports_free(ports, within_s=0.5)
+
+
+def test_a_dead_worker_is_reported_by_vehicle_and_sitl_exits_3(tmp_path):
+    path, ports = _mission_file(tmp_path)
+    p = _sitl(path)
+    try:
+        workers = _serving(p)
+        os.kill(workers[0], signal.SIGKILL)  # the worker flying a and c
+        out, err = p.communicate(timeout=30)
+    finally:
+        p.kill() if p.poll() is None else None
+    assert p.returncode == 3, (out, err)
+    assert (
+        f"sitl: vehicles a (sysid 1), c (sysid 3) stopped: SITL worker (pid {workers[0]}) "
+        "died, killed by signal 9" in err
+    )
+    assert "Traceback" not in err
+    assert "vehicle b: mode FBWA" in out  # the others were stopped and summarised
+    assert not any(_alive(w) for w in workers)
+    assert _ports_free(ports, within_s=0.5)
+
+
+def test_a_killed_sitl_takes_its_workers_with_it(tmp_path):
+    path, ports = _mission_file(tmp_path)
+    p = _sitl(path)
+    try:
+        workers = _serving(p)
+        p.kill()  # SIGKILL: no handler runs in the parent
+        p.communicate(timeout=10)
+    finally:
+        p.kill() if p.poll() is None else None
+    assert _ports_free(ports, within_s=5.0)
+    t_end = time.monotonic() + 5
+    while any(_alive(w) for w in workers) and time.monotonic() < t_end:
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers)

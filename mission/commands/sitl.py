@@ -3,8 +3,10 @@
 Starts every vehicle of the mission at its ``link`` address (a JSBSim aircraft with ArduPlane
 GUIDED semantics, or PX4 with ``--px4``), like ArduPilot's sim_vehicle.py: real time by default
 so MAVProxy or QGroundControl can watch, or ``--speedup`` times faster. Prints where each vehicle
-listens, runs until ``--duration`` seconds of simulation time or Ctrl-C, then prints one summary
-line per vehicle (mode, messages, signing rejections). Exit 0, or 2 for bad input.
+listens, runs until ``--duration`` seconds of simulation time, Ctrl-C or SIGTERM (every worker
+stopped, its ports free), then prints one summary line per vehicle (mode, messages, garbage and
+refused frames, signing rejections). Exit 0; 2 for bad input (a port in use is named); 3 when a
+vehicle died (one ``sitl: vehicle ... stopped: ...`` line each, the others are stopped).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import argparse
 import math
 import sys
 
-from mission.errors import EXIT_OK, InputError, Problem
+from mission.errors import EXIT_INTERNAL, EXIT_OK, InputError, Problem
 
 
 def _positive(text: str) -> float:
@@ -42,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     """Handler: validate the mission, start the fleet, wait, print the summary."""
     from mission.schema import load_mission
     from sim.endpoint import parse_link, read_signing_key
-    from sim.fleet import key_path, run_sitl
+    from sim.fleet import VehicleDiedError, key_path, run_sitl
 
     spec = load_mission(args.mission)
     problems: list[Problem] = []
@@ -77,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         dur = "until Ctrl-C" if math.isinf(args.duration) else f"for {args.duration:g} s"
         print(f"sitl: {len(spec.vehicles)} vehicles, {speed}, {dur}", flush=True)
 
+    died: list[str] = []
     try:
         t, summaries = run_sitl(
             spec,
@@ -87,10 +90,14 @@ def run(args: argparse.Namespace) -> int:
             processes=args.processes,
             on_ready=ready,
         )
-    except RuntimeError as e:
+    except VehicleDiedError as e:
+        died, t, summaries = e.lines, e.t_s, e.summaries
+    except RuntimeError as e:  # a worker could not build its vehicles: a port in use, ...
         raise InputError([Problem(args.mission, 0, "vehicles", str(e))]) from e
     except OSError as e:  # port in use, bad host
         raise InputError([Problem(args.mission, 0, "vehicles.link", str(e))]) from e
+    for line in died:
+        print(f"sitl: {line}", file=sys.stderr, flush=True)
     print(f"sitl: stopped at t = {t:.1f} s", flush=True)
     for s in summaries:
         sig = s["signing"]
@@ -100,6 +107,9 @@ def run(args: argparse.Namespace) -> int:
             else "signing: rejected unsigned {unsigned} forged {forged} replayed {replayed}, "
             "accepted {accepted}".format(**sig)  # type: ignore[arg-type]
         )
-        print(f"vehicle {s['id']}: mode {s['mode']}, rx {s['rx']}, tx {s['tx']}, {sig_txt}")
+        refused = f"bad {s.get('bad', 0)}, invalid {s.get('invalid', 0)}"
+        print(
+            f"vehicle {s['id']}: mode {s['mode']}, rx {s['rx']}, tx {s['tx']}, {refused}, {sig_txt}"
+        )
     sys.stdout.flush()
-    return EXIT_OK
+    return EXIT_INTERNAL if died else EXIT_OK
