@@ -161,6 +161,7 @@ class ArduPlaneGuided(AutopilotProfile):
         super().__init__(ctx)
         #: (lat, lon, alt) of the failsafe loiter sent (retries resend it unchanged)
         self._loiter_point: tuple[float, float, float] | None = None
+        self._loiter_basis: int | None = None  # time_boot_ms of the position it was drawn from
         c = ctx.config
         self._speed = _Coalesced(c.speed_deadband_mps, c.command_refresh_s / c.time_scale)
         self._alt = _Coalesced(c.altitude_deadband_m, c.command_refresh_s / c.time_scale)
@@ -402,8 +403,16 @@ class ArduPlaneGuided(AutopilotProfile):
             if ctx.config.airspeed_is_eas
             else (lp.airspeed_mps)
         )
+        g = ctx.tracker.gpi
+        basis = g.time_boot_ms if g is not None else None
         if st is not None and not first and self._loiter_point is not None:
             lat, lon, alt = self._loiter_point
+            if basis != self._loiter_basis:
+                # the link came back: the aircraft flew on (its own fallback loiter, say), so a
+                # circle drawn from the old position would now be a hard turn away; join one
+                # on a tangent from where it is now, at the same altitude
+                lat, lon = self._tangent_loiter(st, lp.radius_m)
+                self._loiter_point = (lat, lon, alt)
         elif st is not None:
             # joined on a tangent (tangent_loiter_centre says why) where the autopilot starts
             # it: the last position dead-reckoned over its age, the override's hold, a roll-in
@@ -412,6 +421,7 @@ class ArduPlaneGuided(AutopilotProfile):
             self._loiter_point = (lat, lon, alt)
         else:  # never heard a position: loiter at the origin's altitude above it
             lat, lon, alt = ctx.frame.lat_deg, ctx.frame.lon_deg, ctx.frame.alt_m + 100.0
+        self._loiter_basis = basis
         repo = link.command_int(
             MAV.MAV_CMD_DO_REPOSITION,
             frame=MAV.MAV_FRAME_GLOBAL,

@@ -55,6 +55,10 @@ from planner.spec import MissionSpec, VehicleSpec
 
 log = logging.getLogger(__name__)
 
+#: a lost vehicle's pending loiter is redrawn once a position this much newer (vehicle ms) than
+#: the one it was drawn from arrives (the link came back before the loiter got through)
+LOITER_REDRAW_MS = 500
+
 
 @dataclass(frozen=True)
 class BridgeConfig:
@@ -106,6 +110,7 @@ class _Vehicle:
     loss: LossEvent | None = None
     loiter_future: Future[int] | None = None
     loiter_sent_s: float = -math.inf
+    loiter_basis_ms: int | None = None
     error: str = ""
     submitted_s: float | None = None
     submitted_vs: float | None = None
@@ -497,9 +502,21 @@ class Bridge:
                 f = v.loiter_future
                 retry = f is None or (f.done() and (f.exception() is not None or f.result() != 0))
                 period = self.config.failsafe.loiter_retry_s / self.failsafe.scale
-                if retry and now - v.loiter_sent_s >= period:
+                # the link is back before the loiter got through: the aircraft flew on (its
+                # own fallback loiter, say) and the pending command's circle, drawn from the old
+                # position, is now a hard turn away; a fresh one supersedes it
+                g = v.tracker.gpi
+                back = (
+                    f is not None
+                    and not f.done()
+                    and g is not None
+                    and v.loiter_basis_ms is not None
+                    and g.time_boot_ms > v.loiter_basis_ms + LOITER_REDRAW_MS
+                )
+                if (retry and now - v.loiter_sent_s >= period) or back:
                     v.loiter_future = v.profile.safe_loiter(v.loss.reason)
                     v.loiter_sent_s = now
+                    v.loiter_basis_ms = g.time_boot_ms if g is not None else None
 
     def _lose(self, v: _Vehicle, now: float, kind: str, reason: str) -> LossEvent | None:
         with self._lock:
@@ -515,6 +532,8 @@ class Bridge:
         else:
             v.loiter_future = v.profile.safe_loiter(reason)
             v.loiter_sent_s = now
+            g = v.tracker.gpi
+            v.loiter_basis_ms = g.time_boot_ms if g is not None else None
         clock = self.config.vehicle_clock
         ev = LossEvent(
             v.spec.id,

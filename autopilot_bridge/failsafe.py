@@ -14,8 +14,11 @@ safe state.  Each bridge tick :class:`Failsafe` checks every active vehicle:
 A lost vehicle gets :meth:`AutopilotProfile.safe_loiter` (GUIDED_CHANGE_SPEED to an admissible
 loiter speed + DO_REPOSITION with an admissible radius; ArduPlane: a circle joined on a tangent
 just past its last known position, :func:`planner.loiter.tangent_loiter_centre`, resent
-unchanged on retries); until that is acknowledged it is retried every ``loiter_retry_s`` (a
-cut link may come back).  The other vehicles carry on: nothing here touches them.
+unchanged on retries while no newer position arrives); until that is acknowledged it is retried
+every ``loiter_retry_s`` (a cut link may come back), and when positions arrive again before it
+got through (a radio fade ended) it is redrawn at once from where the aircraft is now, so the
+loiter it finally accepts is not a hard turn away from the one it flew meanwhile.  The other
+vehicles carry on: nothing here touches them.
 """
 
 from __future__ import annotations

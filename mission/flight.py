@@ -22,7 +22,8 @@ never looks like a lost link.
    reproducible up to the hub's thread timing.
    With an impaired link (``FlightOptions.link``, ``skyform sim --link-*``) a
    :class:`sim.relay.UdpRelay` sits between the bridge and each vehicle, on the simulation
-   clock: it is pumped before and after every fleet step, so its loss, fades, delay, jitter,
+   clock (its random faults start with the guidance; its delay is on from the start): it is
+   pumped before and after every fleet step, so its loss, fades, delay, jitter,
    duplication and reordering happen in simulated seconds, and instead of waiting for fresh
    telemetry (which may be lost or late) each tick waits until the bridge has parsed
    everything the relays delivered.  Failsafe losses the faults cause (telemetry silence) are
@@ -532,7 +533,8 @@ def _relayed_links(
         for v in spec.vehicles:
             g = _free_port("127.0.0.1")
             imp = dataclasses.replace(link, seed=link.seed * 1000 + v.sysid)
-            # a clean link while the bridge prepares: the faults start with the guidance
+            # no random faults while the bridge prepares (the delay is the link's own: it
+            # stays, so switching on cannot open a gap): they start with the guidance
             r = UdpRelay(g, impairment=imp, clock=clock, active=False)
             relays[v.id] = r
             bridge_links[v.id] = f"udpin:127.0.0.1:{g}"

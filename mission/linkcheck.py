@@ -132,23 +132,21 @@ def check_failsafe(
         # arrivals during the guidance (a position sent before it may arrive in it)
         arr = [t for t in times if t >= t_guided_s - delay_s - spread_s - 1.0]
         gaps: list[Gap] = []
-        prev = None
-        for t in arr:
-            if t > horizon + 1e-9:
-                break
-            if prev is not None and t - prev > low:
-                gaps.append(Gap(vid, prev, t - prev, True))
-            prev = t if prev is None else max(prev, t)
-        if prev is not None and horizon - prev > low and math.isinf(t_lost):
-            gaps.append(Gap(vid, prev, horizon - prev, False))  # open at the end of guidance
         longest = 0.0
         prev = None
+        closed = False
         for t in arr:
-            if t > horizon + 1e-9:
-                break
             if prev is not None:
+                if prev > horizon + 1e-9:
+                    closed = True
+                    break
+                # the gap that ends after the horizon is the one the failsafe acted on
                 longest = max(longest, t - prev)
+                if t - prev > low:
+                    gaps.append(Gap(vid, prev, t - prev, True))
             prev = t if prev is None else max(prev, t)
+        if prev is not None and not closed and t_end_s - prev > low:
+            gaps.append(Gap(vid, prev, t_end_s - prev, False))  # open at the end of guidance
         res.longest_s[vid] = longest
         res.gaps.extend(gaps)
         for g in gaps:

@@ -146,8 +146,8 @@ class UdpRelay:
         clock: time source, s (default ``time.monotonic``); with a clock other than the wall's,
             drive the relay with :meth:`pump` instead of :meth:`start`.
         gap_report_s: record delivery gaps longer than this in :attr:`stats`, s.
-        active: impair from the start (False: pass everything through at once until
-            :attr:`active` is set, e.g. while a driver prepares the vehicles; cuts still act).
+        active: impair from the start (False: only the fixed delay and cuts act until
+            :attr:`active` is set, e.g. while a driver prepares the vehicles).
     """
 
     def __init__(
@@ -271,12 +271,12 @@ class UdpRelay:
         imp = self.impairment
         with self._lock:
             now = self.clock()
-            if not self.active:  # a clean link (no random draws: the faults start unchanged)
+            if not self.active:  # no random faults yet (and no draws: they start unchanged)
                 if self._cut[direction]:
                     self.stats.dropped[direction] += 1
                     return
                 self._n += 1
-                heapq.heappush(self._queue, (now, self._n, direction, data))
+                heapq.heappush(self._queue, (now + imp.delay_s, self._n, direction, data))
                 return
             self._advance(now)
             if (

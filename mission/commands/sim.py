@@ -228,6 +228,7 @@ def link_report(link: Any, rec: Any) -> dict[str, Any]:
     (counts, fades, delivery gaps, simulation seconds) and the failsafe losses it caused."""
     import dataclasses
 
+    acked = {b.id: b.loiter_acked for b in rec.bridge}
     return {
         "schema": "skyform.link-report/1",
         "impairment": dataclasses.asdict(link),
@@ -250,6 +251,7 @@ def link_report(link: Any, rec: Any) -> dict[str, Any]:
                 "reason": ev.reason,
                 "t_s": ev.vehicle_t_s,
                 "loitered": ev.loitered,
+                "loiter_acked": acked.get(ev.vehicle),
             }
             for ev in rec.losses
         ],
