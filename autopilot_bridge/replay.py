@@ -89,6 +89,9 @@ class Flight:
         stats: what the reader skipped.
         notes: human-readable findings (gaps, missing streams, skipped data).
         ground_sysids: system ids seen that are ground side (bridge, GCS).
+        log_origin: the origin the log itself gives ({lat_deg, lon_deg, alt_m}) and its source
+            ('HOME_POSITION', 'GPS_GLOBAL_ORIGIN', 'first fix ...' or 'none'), whatever
+            ``origin`` was used: lets a caller check a plan's origin against the log's.
     """
 
     path: str
@@ -100,6 +103,7 @@ class Flight:
     stats: TlogStats
     notes: list[str] = field(default_factory=list)
     ground_sysids: tuple[int, ...] = ()
+    log_origin: tuple[dict[str, float], str] | None = None
 
 
 def _text(msg: Any) -> str:
@@ -147,8 +151,9 @@ def load_flight(
     records = list(read_tlog(path, stats))
     notes = stats.notes()
     src = origin_source
+    log_origin = _find_origin(records)
     if origin is None:
-        origin, src = _find_origin(records)
+        origin, src = log_origin
     frame = LocalFrame(float(origin["lat_deg"]), float(origin["lon_deg"]), float(origin["alt_m"]))
     t_first = records[0].t_s if records else 0.0
     marker = None
@@ -233,6 +238,7 @@ def load_flight(
         stats,
         notes,
         tuple(sorted(ground)),
+        log_origin,
     )
 
 

@@ -26,6 +26,13 @@ arrays. Checks (each a signed margin per sample, >= 0 compliant):
   lowest airspeed the plan and the tracker ever command, so an autopilot that undershoots a
   slow-down below it is caught even when the stall margin still holds.
 
+``stall_speed``, ``turn_radius``, ``bank`` and ``airspeed_min`` are *required*: a series that
+cannot feed one of them (airspeed, position or roll missing or not finite: NaN in a log) does not
+pass it vacuously: the check is reported "not applied: why" and the result is not compliant.
+The model-dependent checks (``alpha``, ``stall_flag``, ``elevator_sink``) are skipped silently
+where the series has no such channel (a tlog has none of them).  A required check applied to
+fewer than :data:`MIN_COVERAGE` of the samples counts as not applied too.
+
 A check is violated when its margin is negative for at least ``min_duration_s`` (0.5 s by
 default; the stall flag and the elevator check count from one sample). The result holds the
 worst margin of each check with its time, the violation intervals, and ``exit_code`` with
@@ -49,6 +56,8 @@ FloatArray = NDArray[np.float64]
 G_MPS2 = 9.80665
 EXIT_COMPLIANT = 0
 EXIT_VIOLATION = 1
+#: Smallest fraction of the samples a required check must see (finite inputs) to count as applied.
+MIN_COVERAGE = 0.9
 
 
 def _arr(x: ArrayLike | None, n: int, fill: float = math.nan) -> FloatArray:
@@ -247,10 +256,13 @@ class CheckResult:
     Attributes:
         name: check name.
         unit: unit of the margins.
-        applied: False when the series lacks the channel (the check then passes vacuously).
+        applied: False when the series lacks the channel (an optional check then passes; a
+            required one makes the result not compliant).
         worst_margin: smallest margin (>= 0 compliant).
         t_worst_s: time of the smallest margin, s.
         violations: (t_start_s, t_end_s, worst margin) of each violating interval.
+        samples: samples the check could be evaluated on (finite inputs).
+        total: samples in the series.
     """
 
     name: str
@@ -259,6 +271,13 @@ class CheckResult:
     worst_margin: float
     t_worst_s: float
     violations: tuple[tuple[float, float, float], ...] = ()
+    samples: int = 0
+    total: int = 0
+
+    @property
+    def coverage(self) -> float:
+        """Fraction of the samples the check saw (1 for an empty series)."""
+        return self.samples / self.total if self.total else 1.0
 
     @property
     def ok(self) -> bool:
@@ -273,16 +292,36 @@ class ComplianceResult:
     Attributes:
         checks: per-check results, by name.
         t_start_s, t_end_s: span of the series, s.
+        required: names of the checks that must be applied (see the module docstring).
+        why: for each required check, what it needs (named in the "not applied" reason).
     """
 
     checks: dict[str, CheckResult] = field(default_factory=dict)
     t_start_s: float = 0.0
     t_end_s: float = 0.0
+    required: tuple[str, ...] = ()
+    why: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def not_applied(self) -> dict[str, str]:
+        """Required checks that could not be applied (or only to too few samples), and why."""
+        out = {}
+        for name in self.required:
+            c = self.checks.get(name)
+            need = self.why.get(name, "its inputs")
+            if c is None or not c.applied:
+                out[name] = f"not applied: {need} missing or not finite in every sample"
+            elif c.coverage < MIN_COVERAGE:
+                out[name] = (
+                    f"not applied: {need} finite in only {c.samples} of {c.total} samples "
+                    f"(at least {MIN_COVERAGE:.0%} needed)"
+                )
+        return out
 
     @property
     def compliant(self) -> bool:
-        """True when no check was violated."""
-        return all(c.ok for c in self.checks.values())
+        """True when no check was violated and every required check was applied."""
+        return all(c.ok for c in self.checks.values()) and not self.not_applied
 
     @property
     def exit_code(self) -> int:
@@ -291,13 +330,17 @@ class ComplianceResult:
 
     @property
     def violated(self) -> list[str]:
-        """Names of the violated checks."""
-        return [n for n, c in self.checks.items() if not c.ok]
+        """Names of the violated checks (and of required checks not applied)."""
+        return [n for n, c in self.checks.items() if not c.ok or n in self.not_applied]
 
     def lines(self) -> list[str]:
         """Human-readable summary, one line per check."""
         out = []
+        skipped = self.not_applied
         for c in self.checks.values():
+            if c.name in skipped:
+                out.append(f"{c.name:14s} NOT APPLIED    {skipped[c.name]}")
+                continue
             if not c.applied:
                 out.append(f"{c.name:14s} n/a (channel missing)")
                 continue
@@ -315,15 +358,19 @@ class ComplianceResult:
         def num(x: float) -> float | str:
             return x if math.isfinite(x) else str(x)
 
+        skipped = self.not_applied
         return {
             "compliant": self.compliant,
             "exit_code": self.exit_code,
             "t_start_s": self.t_start_s,
             "t_end_s": self.t_end_s,
+            "not_applied": skipped,
             "checks": {
                 n: {
-                    "applied": c.applied,
-                    "ok": c.ok,
+                    "applied": c.applied and n not in skipped,
+                    "required": n in self.required,
+                    "samples": c.samples,
+                    "ok": c.ok and n not in skipped,
                     "unit": c.unit,
                     "worst_margin": num(c.worst_margin),
                     "t_worst_s": num(c.t_worst_s),
@@ -356,14 +403,16 @@ def _check(
 ) -> CheckResult:
     valid = np.isfinite(margin)
     if not valid.any():
-        return CheckResult(name, unit, False, math.inf, math.nan)
+        return CheckResult(name, unit, False, math.inf, math.nan, (), 0, int(t.size))
     m = np.where(valid, margin, np.inf)
     i = int(np.argmin(m))
     viol = []
     for a, b in _runs(valid & (margin < 0)):
         if t[b] - t[a] >= min_duration_s - 1e-9:
             viol.append((float(t[a]), float(t[b]), float(np.min(margin[a : b + 1]))))
-    return CheckResult(name, unit, True, float(m[i]), float(t[i]), tuple(viol))
+    return CheckResult(
+        name, unit, True, float(m[i]), float(t[i]), tuple(viol), int(valid.sum()), int(t.size)
+    )
 
 
 def track_curvature(
@@ -460,7 +509,14 @@ def verify_flight(series: FlownSeries, limits: ComplianceLimits) -> ComplianceRe
         checks["airspeed_min"] = _check(
             "airspeed_min", "m/s", t, s.airspeed_mps - lim.v_min_mps, dur
         )
-    return ComplianceResult(checks, float(t[0]), float(t[-1]))
+    why = {
+        "stall_speed": "airspeed",
+        "turn_radius": "position (a track of at least 5 samples moving faster than 1 m/s)",
+        "bank": "roll (ATTITUDE)",
+        "airspeed_min": "airspeed",
+    }
+    required = tuple(n for n in why if n in checks)
+    return ComplianceResult(checks, float(t[0]), float(t[-1]), required, why)
 
 
 def limits_for(airframe: str, **kw: float) -> ComplianceLimits:

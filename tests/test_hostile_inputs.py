@@ -348,3 +348,130 @@ def test_verify_a_radar_plan_without_radars_is_not_compliant(tmp_path: Path) -> 
         "not_applied": "the plan has a phantom but no radars block",
         "ok": False,
     }
+
+
+# --- replay: a flown log, and hostile variants of it --------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real 30 s ``skyform sim`` flight (UDP loopback), written under umask 027."""
+    d = tmp_path_factory.mktemp("flown")
+    write(d, "m.yaml", FAST)
+    res = cli("sim", "m.yaml", "--quiet", "--duration", "30", "--out", "o", cwd=d, umask=0o027)
+    assert res.returncode == 0, res.stderr
+    return d / "o"
+
+
+def test_sim_outputs_and_the_tlog_honour_the_umask(flown: Path) -> None:
+    for f in ("flight.tlog", "plan.json", "report.json", "report.png"):
+        assert stat.S_IMODE((flown / f).stat().st_mode) == 0o640, f  # before: 0600 but the tlog
+
+
+def rewrite_tlog(src: Path, dst: Path, edit: object) -> int:
+    """Copy a tlog record by record through pymavlink, ``edit(msg)`` returning the message to
+    write (re-packed with a fresh CRC) or None to drop it; returns the records written."""
+    import struct
+
+    from pymavlink import mavutil
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    conn = mavutil.mavlink_connection(str(src), dialect="ardupilotmega")
+    packers: dict[tuple[int, int], mav2.MAVLink] = {}
+    n = 0
+    with dst.open("wb") as out:
+        while (m := conn.recv_match()) is not None:
+            if m.get_type() == "BAD_DATA":
+                continue
+            got = edit(m)  # type: ignore[operator]
+            if got is None:
+                continue
+            key = (m.get_srcSystem(), m.get_srcComponent())
+            if key not in packers:
+                packers[key] = mav2.MAVLink(None, srcSystem=key[0], srcComponent=key[1])
+            frame = got.pack(packers[key])
+            out.write(struct.pack(">Q", int(m._timestamp * 1e6)) + frame)
+            n += 1
+    return n
+
+
+def test_replay_of_the_flight_with_its_plan_is_compliant(flown: Path) -> None:
+    res = cli("replay", "flight.tlog", "--plan", "plan.json", cwd=flown)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "flown compliance: compliant" in res.stdout
+
+
+@pytest.mark.parametrize(("msg", "attr"), [("VFR_HUD", "airspeed"), ("ATTITUDE", "roll")])
+def test_replay_with_nan_telemetry_is_not_compliant(
+    flown: Path, tmp_path: Path, msg: str, attr: str
+) -> None:
+    def nan(m: object) -> object:
+        if m.get_type() == msg:  # type: ignore[attr-defined]
+            setattr(m, attr, float("nan"))
+        return m
+
+    rewrite_tlog(flown / "flight.tlog", tmp_path / "nan.tlog", nan)
+    res = cli("replay", "nan.tlog", "--plan", str(flown / "plan.json"), "--json", cwd=tmp_path)
+    assert res.returncode == 1, res.stdout + res.stderr  # before: 0, compliant
+    import json
+
+    comp = json.loads(res.stdout)["compliance"]
+    assert comp["compliant"] is False
+    check = "bank" if attr == "roll" else "stall_speed"
+    for v in comp["vehicles"].values():
+        assert v["checks"][check]["applied"] is False
+        assert v["not_applied"][check].startswith("not applied:")
+    table = cli("replay", "nan.tlog", "--plan", str(flown / "plan.json"), cwd=tmp_path)
+    assert "NOT COMPLIANT (checks not applied)" in table.stdout
+    assert f"{check} not applied:" in table.stdout
+
+
+def test_replay_of_a_log_without_positions_is_not_compliant(flown: Path, tmp_path: Path) -> None:
+    n = rewrite_tlog(
+        flown / "flight.tlog",
+        tmp_path / "nopos.tlog",
+        lambda m: None if m.get_type() == "GLOBAL_POSITION_INT" else m,
+    )
+    assert n > 100
+    res = cli("replay", "nopos.tlog", "--plan", str(flown / "plan.json"), cwd=tmp_path)
+    assert res.returncode == 1, res.stdout + res.stderr  # before: 0
+    assert "no position (GLOBAL_POSITION_INT) in the log" in res.stdout
+
+
+def test_replay_with_another_missions_plan_is_bad_input(flown: Path, tmp_path: Path) -> None:
+    other = ROOT / "examples" / "radar_deception_c172p_4.yaml"
+    assert cli("plan", str(other), "-o", "other.json", cwd=tmp_path).returncode == 0
+    res = cli("replay", str(flown / "flight.tlog"), "--plan", "other.json", cwd=tmp_path)
+    bad_input(res, "other.json: --plan: does not match", "far from its planned position")
+
+
+def test_replay_with_a_plan_of_other_sysids_is_bad_input(flown: Path, tmp_path: Path) -> None:
+    text = FAST
+    for k in range(4, 0, -1):
+        text = text.replace(f"sysid: {k}\n", f"sysid: {k + 10}\n")
+    write(tmp_path, "m.yaml", text)
+    assert cli("plan", "m.yaml", "-o", "p.json", cwd=tmp_path).returncode == 0
+    res = cli("replay", str(flown / "flight.tlog"), "--plan", "p.json", cwd=tmp_path)
+    bad_input(res, "--plan: does not match", "sysids 11, 12, 13, 14", "(sysids 1, 2, 3, 4)")
+
+
+def test_replay_out_onto_an_existing_file_is_bad_input(flown: Path, tmp_path: Path) -> None:
+    (tmp_path / "taken").write_text("keep me")
+    res = cli(
+        "replay",
+        str(flown / "flight.tlog"),
+        "--plan",
+        str(flown / "plan.json"),
+        "--out",
+        "taken",
+        cwd=tmp_path,
+    )
+    bad_input(res, "taken: --out: exists and is not a directory")
+    assert res.stdout == ""  # nothing analysed
+    assert (tmp_path / "taken").read_text() == "keep me"
+
+
+def test_replay_of_a_fifo_is_refused(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "f.tlog")
+    res = cli("replay", "f.tlog", cwd=tmp_path, timeout=60)
+    bad_input(res, "f.tlog: not a regular file")

@@ -7,7 +7,12 @@ like ``skyform sim``.  ``--to udpout:HOST:PORT`` re-streams the log (vehicle fra
 so a ground station can watch, ``--rate`` times faster than recorded.  Logs it did not write are
 fine: unknown messages are skipped and counted, gaps and missing streams reported, a truncated
 last record ignored.  A file that is not a tlog is bad input (exit 2, with the byte offset).
-Exit 0 when compliant (or nothing to judge), 1 when the verifier finds a violation.
+With ``--plan`` the plan must be the one flown (a vehicle in common, the log's origin near the
+plan's, time in common, a vehicle near its planned position: else exit 2), and every planned
+vehicle must be in the log with every required check applied (airspeed, roll and position
+finite: NaN counts as missing): a check that cannot be applied is reported "not applied: why"
+and the flight is not compliant.  Exit 0 when compliant (without ``--plan``: nothing is judged),
+1 when the verifier finds a violation or a required check could not be applied.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -67,18 +72,25 @@ class FlownVerdict:
 
     Attributes:
         results: vehicle id -> :class:`sim.compliance.ComplianceResult`.
+        not_applied: planned vehicle id -> why its flight could not be checked at all (not in
+            the log, too few position samples); any entry makes the verdict not compliant.
     """
 
     results: dict[str, Any]
+    not_applied: dict[str, str] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
-        """True when every vehicle's flight is compliant."""
-        return all(r.compliant for r in self.results.values())
+        """True when every planned vehicle was checked and every check held."""
+        return not self.not_applied and all(r.compliant for r in self.results.values())
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: overall flag plus each vehicle's checks."""
-        return {"compliant": self.ok, "vehicles": {k: r.to_dict() for k, r in self.results.items()}}
+        return {
+            "compliant": self.ok,
+            "not_applied": dict(self.not_applied),
+            "vehicles": {k: r.to_dict() for k, r in self.results.items()},
+        }
 
 
 def _compliance(plan: Plan | None, flight: Flight, ids: dict[int, str]) -> FlownVerdict | None:
@@ -88,10 +100,21 @@ def _compliance(plan: Plan | None, flight: Flight, ids: dict[int, str]) -> Flown
     from sim.compliance import ComplianceLimits, FlownSeries, limits_for, verify_flight
 
     results: dict[str, Any] = {}
+    skipped: dict[str, str] = {}
     by_id = {vp.id: vp for vp in plan.vehicles}
+    flew = {ids.get(s, ""): s for s in flight.tracks}
+    for vp in plan.vehicles:
+        if vp.id not in flew:
+            skipped[vp.id] = (
+                f"not applied: vehicle {vp.id} (sysid {vp.sysid}) has no position "
+                "(GLOBAL_POSITION_INT) in the log"
+            )
     for sysid, ft in flight.tracks.items():
         vp = by_id.get(ids.get(sysid, ""))
-        if vp is None or len(ft.track) < 2:
+        if vp is None:
+            continue
+        if len(ft.track) < 2:
+            skipped[vp.id] = f"not applied: only {len(ft.track)} position sample(s) in the log"
             continue
         try:
             lim = limits_for(vp.airframe)
@@ -114,7 +137,83 @@ def _compliance(plan: Plan | None, flight: Flight, ids: dict[int, str]) -> Flown
             wind_east_mps=np.nan_to_num(we),
         )
         results[vp.id] = verify_flight(series, lim)
-    return FlownVerdict(results) if results else None
+    return FlownVerdict(results, skipped)
+
+
+#: A plan whose every vehicle starts farther than this from where the log's vehicle is at the
+#: same plan time is another mission's (or the log's time zero is not the plan's), m.  ``fly``
+#: refuses to start more than 500 m (its default ``--start-tolerance``) from the plan.
+MISMATCH_START_M = 2000.0
+#: A log whose own origin (HOME_POSITION / GPS_GLOBAL_ORIGIN) is farther than this from the
+#: plan's is from another place, m.
+MISMATCH_ORIGIN_M = 50_000.0
+
+
+def check_plan_matches(plan: Plan, flight: Flight, source: str, tlog: str) -> None:
+    """Refuse a ``--plan`` the log did not fly: no vehicle (sysid) in common, the log's own
+    origin far from the plan's, no time in common, or every vehicle far from its plan start.
+
+    Raises:
+        InputError: one line naming ``--plan`` and what does not match.
+    """
+    from planner.frames import LocalFrame
+
+    def fail(msg: str) -> InputError:
+        return InputError(Problem(source, 0, "--plan", f"does not match {tlog}: {msg}"))
+
+    if not flight.tracks:
+        return  # nothing flew: the compliance verdict says "not applied"
+    planned = {vp.sysid: vp for vp in plan.vehicles}
+    common = sorted(set(planned) & set(flight.tracks))
+    if not common:
+        raise fail(
+            f"none of the plan's vehicles (sysids {', '.join(map(str, sorted(planned)))}) is in "
+            f"the log (sysids {', '.join(map(str, sorted(flight.tracks)))})"
+        )
+    if flight.log_origin is not None and flight.log_origin[1] in (
+        "HOME_POSITION",
+        "GPS_GLOBAL_ORIGIN",
+    ):
+        o = flight.log_origin[0]
+        frame = LocalFrame(float(plan.origin["lat_deg"]), float(plan.origin["lon_deg"]), 0.0)
+        n, e, _ = frame.to_local(o["lat_deg"], o["lon_deg"], 0.0)
+        d = math.hypot(float(n), float(e))
+        if not d <= MISMATCH_ORIGIN_M:
+            raise fail(
+                f"the log's {flight.log_origin[1]} is {d / 1000:.0f} km from the plan's origin "
+                f"(more than {MISMATCH_ORIGIN_M / 1000:g} km)"
+            )
+    far: list[str] = []
+    overlap = False
+    for sysid in common:
+        vp, ft = planned[sysid], flight.tracks[sysid]
+        pt, fl = vp.track, ft.track
+        lo, hi = max(pt.t_s[0], fl.t_s[0]), min(pt.t_s[-1], fl.t_s[-1])
+        if not hi >= lo:
+            continue
+        overlap = True
+        i = int(np.searchsorted(fl.t_s, lo))
+        i = min(i, len(fl) - 1)
+        pn = float(np.interp(fl.t_s[i], pt.t_s, pt.north_m))
+        pe = float(np.interp(fl.t_s[i], pt.t_s, pt.east_m))
+        d = math.hypot(float(fl.north_m[i]) - pn, float(fl.east_m[i]) - pe)
+        if not d <= MISMATCH_START_M:
+            far.append(f"{vp.id} {d:.0f} m")
+        else:
+            return  # one vehicle where its plan says: the same mission
+    if not overlap:
+        spans = ", ".join(
+            f"sysid {s} t = {tr.t_s[0]:.0f}..{tr.t_s[-1]:.0f} s"
+            for s in common
+            for tr in [flight.tracks[s].track]
+        )
+        t_end = max(float(vp.track.t_s[-1]) for vp in plan.vehicles)
+        raise fail(f"no time in common: the plan spans 0..{t_end:.0f} s, the log {spans}")
+    raise fail(
+        f"every vehicle is far from its planned position at the first common time "
+        f"({', '.join(far)}; more than {MISMATCH_START_M:g} m): another mission's plan, "
+        "another origin, or a log whose t = 0 is not the plan's start"
+    )
 
 
 def analyse(
@@ -122,6 +221,7 @@ def analyse(
     plan: Plan | None,
     airspeed_is_eas: bool | None = None,
     lost_at_s: dict[str, float] | None = None,
+    plan_source: str = "",
 ) -> tuple[dict[str, Any], Flight, Any]:
     """The replay report (JSON-ready), the flight, and the compliance verdict (or None).
 
@@ -129,12 +229,16 @@ def analyse(
     airspeed with the ISA density before any check; None: as each vehicle's HEARTBEAT says
     (ArduPilot, real or skyform's SITL, reports EAS).  ``lost_at_s``: plan time
     each lost vehicle left the formation (its pairs stop counting in the formation error).
+    ``plan_source``: the plan file's name, for the error when the plan does not match the log
+    (:func:`check_plan_matches`).
     """
     origin = dict(plan.origin) if plan is not None else None
     try:
         flight = load_flight(tlog, origin, origin_source="plan", airspeed_is_eas=airspeed_is_eas)
     except TlogError as e:
         raise InputError(Problem(tlog, 0, "", f"byte {e.offset}: {e.reason}")) from None
+    if plan is not None:
+        check_plan_matches(plan, flight, plan_source or "--plan", tlog)
     notes = list(flight.notes)
     ids: dict[int, str] = {}
     if plan is not None:
@@ -222,6 +326,8 @@ def analyse(
         rep["compliance"] = verdict.to_dict()
     else:
         notes.append("flown-compliance verifier not run: it needs --plan (the envelopes)")
+    if plan is not None and not flight.tracks:
+        notes.append("no vehicle positions (GLOBAL_POSITION_INT) in the log: nothing was checked")
     return rep, flight, verdict
 
 
@@ -265,30 +371,61 @@ def _table(rep: dict[str, Any]) -> str:
         lines.append(f"  line of sight: RMS {los['rms_deg']:.3f} deg (max {los['max_deg']:.3f})")
     comp = rep["compliance"]
     if comp is not None:
-        lines.append(f"  flown compliance: {'compliant' if comp['compliant'] else 'VIOLATED'}")
+        skipped = comp.get("not_applied") or {}
+        some_skipped = bool(skipped) or any(r.get("not_applied") for r in comp["vehicles"].values())
+        verdict = (
+            "compliant"
+            if comp["compliant"]
+            else "NOT COMPLIANT (checks not applied)"
+            if some_skipped
+            and not any(
+                not c["ok"] and c["applied"]
+                for r in comp["vehicles"].values()
+                for c in r["checks"].values()
+            )
+            else "VIOLATED"
+        )
+        lines.append(f"  flown compliance: {verdict}")
+        for vid, why in skipped.items():
+            lines.append(f"    {vid}: {why}")
         for vid, res in comp["vehicles"].items():
-            bad = [n for n, c in res["checks"].items() if not c["ok"]]
-            lines.append(f"    {vid}: {'ok' if not bad else 'violated: ' + ', '.join(bad)}")
+            bad = [n for n, c in res["checks"].items() if not c["ok"] and c["applied"]]
+            na = res.get("not_applied") or {}
+            parts = (["violated: " + ", ".join(bad)] if bad else []) + [
+                f"{n} {why}" for n, why in na.items()
+            ]
+            lines.append(f"    {vid}: {'ok' if not parts else '; '.join(parts)}")
     lines.extend(f"  note: {n}" for n in rep["notes"])
     return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
     """Handler: analyse (and optionally re-stream) the log; 0 ok, 1 violation."""
+    if args.out:  # outputs first: nothing is analysed when they cannot be written
+        from mission.outputs import check_output_dir
+
+        check_output_dir(
+            args.out, "--out", ("replay.json", "replay.png") if args.plan else ("replay.json",)
+        )
     plan = None
     if args.plan:
         from mission.planfile import read_plan
 
         plan = read_plan(args.plan)
-    if not Path(args.tlog).is_file():
+    tp = Path(args.tlog)
+    if not tp.exists():
         raise InputError(Problem(args.tlog, 0, "", "no such file"))
+    if not tp.is_file():  # a directory, FIFO or device: never read (it could block forever)
+        raise InputError(Problem(args.tlog, 0, "", "not a regular file: expected a tlog"))
     if args.to and not args.to.startswith(("udpout:", "udpin:", "udp:")):
         raise InputError(Problem("", 0, "--to", f"expected udpout:HOST:PORT, got {args.to!r}"))
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate >= 0):
         raise InputError(
             Problem("", 0, "--rate", f"must be >= 0 (0: as fast as possible), got {args.rate}")
         )
-    rep, flight, verdict = analyse(args.tlog, plan, airspeed_is_eas=args.airspeed)
+    rep, flight, verdict = analyse(
+        args.tlog, plan, airspeed_is_eas=args.airspeed, plan_source=args.plan or ""
+    )
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
