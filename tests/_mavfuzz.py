@@ -16,8 +16,9 @@ Targets:
 
 * :class:`SitlTarget`: a one-vehicle :class:`sim.fleet.Fleet` stepped in lock step in this
   process (what ``skyform sitl`` runs in a worker), fed from a UDP socket on 127.0.0.1;
-  :meth:`SitlTarget.health` = the vehicle still heartbeats, ACKs a valid command, its flown
-  state is finite and no handler raised.
+  :meth:`SitlTarget.health` = the vehicle still heartbeats, ACCEPTs valid commands (and goes
+  back to GUIDED, where it reads the most input), its flown state is finite and no handler
+  raised.
 * :class:`BridgeTarget`: the bridge's telemetry path, a real :class:`MavLink` on a running
   :class:`Hub` with a :class:`TelemetryTracker` on it (as :class:`Bridge` wires them), fed
   from a UDP socket playing the vehicle; :meth:`BridgeTarget.health` = the tracker's state has
@@ -423,7 +424,8 @@ class SitlTarget:
         return None
 
     def health(self) -> Health:
-        """Heartbeat within 1.2 s, GET_HOME_POSITION ACCEPTED, finite state, no handler error."""
+        """Heartbeat within 1.2 s, GET_HOME_POSITION and DO_SET_MODE ACCEPTED, finite state, no
+        handler error."""
         probs: list[str] = []
         self.send(self.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(self.mav))
         self.step(1.2)
@@ -433,6 +435,12 @@ class SitlTarget:
         res = self.command(M.MAV_CMD_GET_HOME_POSITION)
         if res != M.MAV_RESULT_ACCEPTED:
             probs.append(f"GET_HOME_POSITION answered {res}")
+        # back to a mode that reads the most input (GUIDED; PX4: AUTO.LOITER): also a valid
+        # command that must be ACCEPTED
+        mode = (1, 15, 0) if self.sv.personality.name == "ArduPlane" else (1, 4, 3)
+        res = self.command(M.MAV_CMD_DO_SET_MODE, *mode)
+        if res != M.MAV_RESULT_ACCEPTED:
+            probs.append(f"DO_SET_MODE {mode} answered {res}")
         st = self.sv.vehicle.state()
         bad = [k for k, v in vars(st).items() if isinstance(v, float) and not math.isfinite(v)]
         if bad:
