@@ -24,8 +24,10 @@ from mission.loader import decode_utf8, field_path, line_of, read_bytes_checked
 from planner.envelope import Envelope
 from planner.plan import SCHEMA, TRACK_ARRAYS, Plan, Track, VehiclePlan
 
-#: Largest plan file read, bytes (a 4-vehicle, 15-minute plan at 10 Hz is ~20 MB).
-MAX_PLAN_BYTES = 256 << 20
+#: Largest plan file read or written, bytes (32 MiB: ~30 s to validate; a 4-vehicle plan of
+#: 10 minutes at 10 Hz is ~3 MB).  ``skyform validate`` bounds a mission's vehicles x planning
+#: steps (:data:`mission.schema.MAX_VEHICLE_SAMPLES`) so that its plan stays below this.
+MAX_PLAN_BYTES = 32 << 20
 
 #: Top-level keys every plan has (anything else is a problem extra).
 REQUIRED = ("schema", "mission", "origin", "dt_s", "vehicles")
@@ -103,8 +105,23 @@ def write_plan(path: str | os.PathLike[str], plan: Plan) -> None:
 
     Raises:
         ValueError: see :func:`plan_to_json`; nothing is written then.
+        InputError: the plan would be larger than :data:`MAX_PLAN_BYTES` (no reader would
+            accept it); nothing is written then.
     """
-    write_text(path, plan_to_json(plan))
+    text = plan_to_json(plan)
+    size = len(text.encode("utf-8"))
+    if size > MAX_PLAN_BYTES:
+        raise InputError(
+            Problem(
+                os.fspath(path),
+                0,
+                "",
+                f"the plan would be {size / 2**20:.0f} MiB, more than the "
+                f"{MAX_PLAN_BYTES / 2**20:g} MiB a plan file may have: raise mission.dt_s, "
+                "shorten mission.duration_max_s or fly fewer vehicles",
+            )
+        )
+    write_text(path, text)
 
 
 # --- reading ---------------------------------------------------------------------------------

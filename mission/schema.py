@@ -239,6 +239,9 @@ DT_MIN_S = 0.05
 #: plan file to well under :data:`mission.planfile.MAX_PLAN_BYTES` for any fleet size validate
 #: accepts.
 MAX_STEPS = 36_000
+#: Most vehicle-samples (vehicles x planning steps) a mission may ask for: its plan file stays
+#: under :data:`mission.planfile.MAX_PLAN_BYTES` (32 MiB at ~200 bytes per vehicle-sample).
+MAX_VEHICLE_SAMPLES = 150_000
 
 
 class _Timed(_Model):
@@ -878,6 +881,20 @@ def _check_mission(m: Any, ids: list[str] | None, n_vehicles: int | None) -> Fou
                 f"{m.duration_max_s:g} s at dt_s {m.dt_s:g} s is "
                 f"{m.duration_max_s / m.dt_s:.0f} planning steps, more than the {MAX_STEPS} "
                 "allowed: shorten duration_max_s or raise dt_s",
+            )
+        )
+    elif (
+        isinstance(m, _Timed)
+        and n_vehicles
+        and n_vehicles * m.duration_max_s / m.dt_s > (MAX_VEHICLE_SAMPLES)
+    ):
+        steps = m.duration_max_s / m.dt_s
+        found.append(
+            (
+                (*at, "duration_max_s"),
+                f"{n_vehicles} vehicles x {steps:.0f} planning steps is "
+                f"{n_vehicles * steps:.0f} vehicle-samples, more than the {MAX_VEHICLE_SAMPLES} "
+                "a plan file may hold (32 MiB): shorten duration_max_s or raise dt_s",
             )
         )
     if isinstance(m, RigidFormation) and ids is not None:

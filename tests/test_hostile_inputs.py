@@ -475,3 +475,37 @@ def test_replay_of_a_fifo_is_refused(tmp_path: Path) -> None:
     os.mkfifo(tmp_path / "f.tlog")
     res = cli("replay", "f.tlog", cwd=tmp_path, timeout=60)
     bad_input(res, "f.tlog: not a regular file")
+
+
+# --- plan size -----------------------------------------------------------------------------------
+
+
+def test_an_oversized_plan_is_refused_at_once(tmp_path: Path) -> None:
+    from mission.planfile import MAX_PLAN_BYTES
+
+    p = tmp_path / "big.json"
+    with p.open("wb") as f:  # a sparse file: cheap to make, 139 MB took 135 s to validate
+        f.truncate(MAX_PLAN_BYTES + 1)
+    for verb in ("validate", "verify"):
+        res = cli(verb, str(p), cwd=tmp_path, timeout=30)
+        bad_input(res, "big.json: file is larger than the 32 MiB limit for a plan file")
+
+
+def test_a_mission_whose_plan_would_be_too_big_is_refused(tmp_path: Path) -> None:
+    e = (
+        "  - id: e\n    sysid: 5\n    airframe: c172p\n"
+        "    initial: {north_m: -150, east_m: 0, up_m: 300, heading_deg: 0, airspeed_mps: 40}\n"
+        "    link: udpout:127.0.0.1:14565\n"
+    )
+    text = (
+        FAST.replace("wind:", e + "wind:", 1)
+        .replace(
+            "    d: {forward_m: -100, right_m: 0}",
+            "    d: {forward_m: -100, right_m: 0}\n    e: {forward_m: -150, right_m: 0}",
+        )
+        .replace("dt_s: 0.5", "dt_s: 0.05")
+        .replace("duration_max_s: 600", "duration_max_s: 1800")
+    )
+    p = write(tmp_path, "m.yaml", text)
+    res = cli("validate", str(p), cwd=tmp_path)
+    bad_input(res, "mission.duration_max_s", "5 vehicles x 36000 planning steps", "150000")
