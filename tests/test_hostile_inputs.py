@@ -197,10 +197,11 @@ def test_unsafe_mission_names_are_refused(tmp_path: Path, name: str) -> None:
     bad_input(res, "m.yaml:2: name: must be 1-128 characters of A-Z a-z 0-9 . _ -")
 
 
-def test_sim_never_writes_outside_out_for_an_escaping_name(tmp_path: Path) -> None:
+@pytest.mark.parametrize("name", ["../../escaped", "nul\\0byte"])
+def test_sim_never_writes_outside_out_for_an_escaping_name(tmp_path: Path, name: str) -> None:
     work = tmp_path / "a" / "b"
     work.mkdir(parents=True)
-    p = write(work, "m.yaml", FAST.replace("name: formation_c172p_4", 'name: "../../escaped"'))
+    p = write(work, "m.yaml", FAST.replace("name: formation_c172p_4", f'name: "{name}"'))
     before = listing(tmp_path)
     res = cli("sim", str(p), "--quiet", cwd=work)
     bad_input(res, "name")
@@ -509,3 +510,27 @@ def test_a_mission_whose_plan_would_be_too_big_is_refused(tmp_path: Path) -> Non
     p = write(tmp_path, "m.yaml", text)
     res = cli("validate", str(p), cwd=tmp_path)
     bad_input(res, "mission.duration_max_s", "5 vehicles x 36000 planning steps", "150000")
+
+
+# --- fly ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["udpout", "tcp", "udpin"])
+@pytest.mark.parametrize("confirm", [False, True])
+def test_fly_with_an_unresolvable_host_is_bad_input(
+    tmp_path: Path, kind: str, confirm: bool
+) -> None:
+    text = FAST.replace("udpout:127.0.0.1:14561", f"{kind}:no-such-host.invalid:14561")
+    p = write(tmp_path, "m.yaml", text)
+    before = listing(tmp_path)
+    args = ["fly", str(p), "--timeout", "1", "--out", "fo"] + (["--confirm"] if confirm else [])
+    res = cli(*args, cwd=tmp_path, timeout=120)
+    bad_input(res, "m.yaml", "vehicles.0.link", "no-such-host.invalid")
+    assert listing(tmp_path) == before  # no fo/, no partial tlog
+
+
+def test_fly_confirm_checks_out_before_planning(tmp_path: Path) -> None:
+    p = write(tmp_path, "m.yaml", FAST)
+    (tmp_path / "taken").write_text("x")
+    res = cli("fly", str(p), "--confirm", "--out", "taken", cwd=tmp_path, timeout=120)
+    bad_input(res, "taken: --out: exists and is not a directory")

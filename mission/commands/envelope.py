@@ -70,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
             ed.model_root(name)
         except KeyError:
             raise _fail(name, f"unknown airframe {name!r}: no JSBSim model of that name") from None
+        if args.update_cache:  # before the (minutes long) derivation: the cache can be written
+            from mission.outputs import check_output_file
+
+            check_output_file(ed.cache_path(), "--update-cache")
         try:
             d = ed.derive(name, fly=not args.no_fly)
         except (RuntimeError, ValueError) as e:  # TrimError is a RuntimeError
