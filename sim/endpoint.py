@@ -582,10 +582,13 @@ class MavlinkEndpoint:
                 pers = self.personality
                 if name in pers.params:
                     raw = msg.param_value
-                    value = pers.param_from_wire(name, raw, msg.param_type) if finite(raw) else raw
-                    if finite(raw) and pers.param_ok(name, value):
+                    if not finite(raw):  # ignored without an answer, as ArduPlane 4.7 does
+                        self.invalid_count += 1
+                        return
+                    value = pers.param_from_wire(name, raw, msg.param_type)
+                    if pers.param_ok(name, value):
                         pers.set_param(name, value)
-                    else:  # NaN, inf or out of range: unchanged, and the answer says so
+                    else:  # out of range: unchanged, and the answer says so
                         self.invalid_count += 1
                     self._send_param(name, by_name=True)
                     self._texts()

@@ -294,6 +294,18 @@ def test_parameter_names_and_types(target: Target) -> None:
 
 
 # ---------------------------------------------------------------------------------- commands
+def test_non_finite_param_set_is_ignored(target: Target) -> None:
+    """A NaN or infinite PARAM_SET changes nothing and gets no PARAM_VALUE (the real one ignores
+    it; NaN *command* parameters abort the real SITL, so only skyform's DENIED is tested, in
+    tests/test_sitl_hostile.py)."""
+    before = target.param("AIRSPEED_CRUISE")
+    assert before is not None
+    for bad in (math.nan, math.inf):
+        assert target.set_param("AIRSPEED_CRUISE", bad) is None
+    after = target.param("AIRSPEED_CRUISE")
+    assert after is not None and after.param_value == before.param_value
+
+
 def test_guided_command_acks(target: Target) -> None:
     t = target
     t.fresh_guided()

@@ -138,8 +138,10 @@ def _param_set(t: SitlTarget, name: str, value: float) -> list:
 def test_nan_inf_or_absurd_param_set_is_refused(sitl, name, value):
     before = sitl.sv.personality.params[name]
     answers = _param_set(sitl, name, value)
-    # refused: the answer carries the unchanged (finite) value
-    assert [a.param_value for a in answers] == [pytest.approx(before)]
+    if math.isfinite(value):  # out of range: refused, the answer carries the unchanged value
+        assert [a.param_value for a in answers] == [pytest.approx(before)]
+    else:  # NaN / inf: ignored without an answer, as the real ArduPlane 4.7 does (measured)
+        assert answers == []
     assert sitl.sv.personality.params[name] == before
     assert sitl.sv.endpoint.invalid_count == 1
     _assert_flying(sitl)
