@@ -86,6 +86,8 @@ class BridgeConfig:
             walk the whole interpreter (numpy, scipy, pymavlink's dialect, the plan) and stall
             the hub thread 20-50 ms every few seconds at 100 vehicles x 20 Hz: the p99 latency
             misses of issue 5.  Frozen objects are still freed by reference counting.
+        tlog_flush_s: flush the flight log at least this often, s (0: every record, so a
+            ground process killed mid-flight loses nothing it had received or sent).
     """
 
     profile: str = "ardupilot"
@@ -97,6 +99,7 @@ class BridgeConfig:
     switch_interval_s: float | None = 0.0002
     vehicle_clock: Callable[[], float] | None = None
     freeze_gc: bool = True
+    tlog_flush_s: float = 1.0
 
 
 @dataclass
@@ -176,7 +179,11 @@ class Bridge:
         ids = [v.id for v in self.specs]
         if len(set(ids)) != len(ids) or len({v.sysid for v in self.specs}) != len(ids):
             raise ValueError("vehicle ids and sysids must be unique")
-        self.tlog = TlogWriter(tlog_path) if tlog_path is not None else None
+        self.tlog = (
+            TlogWriter(tlog_path, flush_period_s=self.config.tlog_flush_s)
+            if tlog_path is not None
+            else None
+        )
         self.hub = Hub(self.config.tick_period_s)
         self.failsafe = Failsafe(self.config.failsafe, self.config.profile_config.time_scale)
         self._fs_vehicle = Failsafe(self.config.failsafe, 1.0)
@@ -408,18 +415,20 @@ class Bridge:
         """The profile object of a vehicle."""
         return self._v[vid].profile
 
-    def mark(self, text: str = "skyform:plan_start") -> None:
+    def mark(self, text: str = "skyform:plan_start", t_unix_s: float | None = None) -> None:
         """Record a STATUSTEXT from the bridge into the tlog only (never sent on any link).
 
         ``skyform:plan_start`` at plan t = 0 lets ``skyform replay`` align flown and planned
-        time exactly; other marks annotate the log (max 50 characters).
+        time exactly; other marks annotate the log (max 50 characters).  ``t_unix_s`` stamps
+        the record (s since the epoch; default now): a resumed flight's log starts with the
+        original plan start, before anything else is recorded.
         """
         if self.tlog is None:
             return
         lc = self.config.link
         mav = mavlink.MAVLink(None, srcSystem=lc.source_system, srcComponent=lc.source_component)
         msg = mav.statustext_encode(mavlink.MAV_SEVERITY_INFO, text.encode("utf-8")[:50])
-        self.tlog.record(bytes(msg.pack(mav)))
+        self.tlog.record(bytes(msg.pack(mav)), t_unix_s)
 
     def lose(self, vid: str, reason: str, kind: str = "command") -> LossEvent | None:
         """Declare a vehicle lost now and loiter it (e.g. an operator's abort)."""
