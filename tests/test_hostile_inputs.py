@@ -534,3 +534,44 @@ def test_fly_confirm_checks_out_before_planning(tmp_path: Path) -> None:
     (tmp_path / "taken").write_text("x")
     res = cli("fly", str(p), "--confirm", "--out", "taken", cwd=tmp_path, timeout=120)
     bad_input(res, "taken: --out: exists and is not a directory")
+
+
+def _run_on_a_terminal(args: list[str], cwd: Path) -> tuple[int, str, str]:
+    """Run the CLI with stderr on a pseudo-terminal (80 columns); (rc, stdout, stderr)."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
+    p = subprocess.Popen(
+        [sys.executable, "-m", "mission", *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        stdin=subprocess.DEVNULL,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    os.close(slave)
+    out = p.stdout.read().decode() if p.stdout else ""
+    p.wait(timeout=300)
+    err = b""
+    try:
+        while chunk := os.read(master, 4096):
+            err += chunk
+    except OSError:  # the terminal is closed once the child is gone
+        pass
+    os.close(master)
+    return p.returncode, out, err.decode(errors="replace")
+
+
+def test_plan_shows_progress_on_a_terminal_only(tmp_path: Path) -> None:
+    m = write(tmp_path, "m.yaml", BASE_YAML)  # dt 0.1: a few seconds of planning
+    rc, out, err = _run_on_a_terminal(["plan", str(m), "-o", "p.json"], tmp_path)
+    assert rc == 0 and "wrote p.json" in out
+    assert "plan formation_c172p_4: planning (up to 6000 steps)" in err
+    res = cli("plan", str(m), "-o", "q.json", cwd=tmp_path)  # not a terminal: quiet
+    assert res.returncode == 0 and res.stderr == ""
+    rc, out, err = _run_on_a_terminal(["plan", str(m), "-o", "r.json", "--quiet"], tmp_path)
+    assert rc == 0 and "planning" not in err

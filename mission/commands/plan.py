@@ -54,6 +54,43 @@ def summary(plan: Plan) -> list[str]:
     return out
 
 
+class _Planning:
+    """An elapsed-time indicator on stderr while planning runs (the tqdm that ``skyform sim``
+    uses for its progress bar), refreshed by a thread; silent when stderr is not a terminal or
+    with ``--quiet``.  The planners have no common step hook, so it shows the time spent and
+    the step budget, not a percentage."""
+
+    def __init__(self, label: str, steps: int, enabled: bool) -> None:
+        import threading
+
+        from tqdm import tqdm
+
+        self.bar = tqdm(
+            total=None,
+            desc=label,
+            file=sys.stderr,
+            disable=not enabled,
+            bar_format="{desc}: planning (up to " + f"{steps}" + " steps) {elapsed}",
+        )
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._tick, daemon=True)
+        if enabled:
+            self._thread.start()
+
+    def _tick(self) -> None:
+        while not self._stop.wait(0.5):
+            self.bar.refresh()
+
+    def __enter__(self) -> _Planning:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        self.bar.close()
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler: validate, plan, write (and plot)."""
     from mission.outputs import check_output_file, check_plot_file
@@ -69,8 +106,11 @@ def run(args: argparse.Namespace) -> int:
         if Path(args.plot).resolve() == Path(args.output).resolve():
             raise InputError(Problem(args.plot, 0, "--plot", "is the same file as -o"))
     spec = load_mission(args.mission)
+    steps = round(spec.task["duration_max_s"] / spec.task["dt_s"])
+    quiet = getattr(args, "quiet", False) or not sys.stderr.isatty()
     try:
-        plan = plan_mission(spec, distributed=not args.centralised)
+        with _Planning(f"plan {spec.name}", steps, enabled=not quiet):
+            plan = plan_mission(spec, distributed=not args.centralised)
     except KeyError as e:
         raise InputError(Problem(args.mission, 0, "mission.type", str(e.args[0]))) from None
     except (InfeasibleStartError, ValueError) as e:
@@ -101,6 +141,9 @@ def register(sub: Any) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission file (YAML)")
     p.add_argument("-o", "--output", required=True, metavar="PLAN", help="plan file to write")
     p.add_argument("--plot", metavar="IMAGE", help="also draw the plan (png, pdf, svg)")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress indicator (default: shown on a terminal)"
+    )
     p.add_argument(
         "--centralised",
         action="store_true",
