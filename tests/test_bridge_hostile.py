@@ -213,3 +213,16 @@ def test_nothing_non_finite_goes_out(bridge):
     assert bridge.link.pending_commands() == []
     # DO_REPOSITION's yaw may say "current" with NaN (MAVLink's own convention)
     bridge.link.command_int(M.MAV_CMD_DO_REPOSITION, p4=NAN, timeout_s=0.1, retries=0)
+
+
+def test_turn_rate_stays_finite_at_ninety_degrees_pitch():
+    mav = M.MAVLink(None, srcSystem=SYSID, srcComponent=1)
+    tr = TelemetryTracker(SYSID, LocalFrame(47.0, 8.0, 500.0), airspeed_is_eas=False)
+    g = GOOD
+    for m in (
+        mav.global_position_int_encode(1, g["lat"], g["lon"], g["alt_mm"], 0, 3000, 0, 0, 0),
+        mav.attitude_encode(1, 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.2),
+    ):
+        m.pack(mav)
+        tr.update(m, 1.0)
+    assert tr.state().turn_rate_rps == pytest.approx(0.2)

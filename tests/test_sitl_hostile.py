@@ -432,3 +432,12 @@ def test_a_killed_sitl_takes_its_workers_with_it(tmp_path):
     while any(_alive(w) for w in workers) and time.monotonic() < t_end:
         time.sleep(0.1)
     assert not any(_alive(w) for w in workers)
+
+
+def test_set_targets_refuses_non_finite_targets(sitl):
+    v = sitl.sv.vehicle
+    before = dict(v.targets)
+    for kw in ({"roll_rad": NAN}, {"airspeed_mps": INF}, {"altitude_m": -INF}):
+        with pytest.raises(ValueError, match="must be finite"):
+            v.set_targets(**kw, heading_rad=0.5)
+    assert v.targets == before  # nothing half-set
