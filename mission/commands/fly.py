@@ -21,6 +21,14 @@ With ``--confirm`` it switches every vehicle to the guided mode, flies the plan 
 ``--duration`` seconds of it), leaves the vehicles loitering, and writes ``flight.tlog``,
 ``plan.json`` and ``report.json`` (the tlog re-analysed as ``skyform replay`` does, plus the
 admissibility of every setpoint sent) into ``--out``.  Exit 0 compliant, 1 not.
+
+``--resume DIR`` picks up a flight whose ground process died: ``DIR/plan.json`` and
+``DIR/flight.json`` (written before guidance starts) give the plan and its start on the wall
+clock; the interrupted run's partial log is renamed into place; every vehicle within
+``--start-tolerance`` of its reference (course within 90 degrees, altitude within 30 m) rejoins
+at the current plan time from measured state, the others get the failsafe loiter (said on
+stdout); the run writes ``flight-N.tlog`` (first record: the original plan start) and
+``report-N.json`` beside the first.
 """
 
 from __future__ import annotations
