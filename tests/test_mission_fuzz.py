@@ -284,3 +284,29 @@ def test_subprocess_mutations_no_traceback(tmp_path):
     for p in paths:
         assert any(line.startswith(p + ":") for line in r.stderr.splitlines()), (p, r.stderr)
     assert all(LINE_RE.match(line) for line in r.stderr.splitlines()), r.stderr
+
+
+#: YAML 1.1-only number spellings (issue 12) and how YAML 1.1 would misread them
+YAML11_FORMS = st.one_of(
+    st.integers(1, 7).map(lambda d: f"0{d}{d}"),  # leading-zero octal: 011 -> 9
+    st.integers(1, 59).map(lambda m: f"1:{m:02d}"),  # base 60: 1:30 -> 90
+    st.integers(0, 255).map(lambda x: f"0x{x:X}"),
+    st.integers(0, 31).map(lambda x: f"0b{x:b}"),
+    st.integers(1, 999).map(lambda x: f"1_{x:03d}"),
+)
+
+
+@SETTINGS
+@given(valid_missions(), YAML11_FORMS, st.integers(0, 10**6))
+def test_yaml11_number_forms_in_any_numeric_field_are_refused(d, form, pick):
+    """Any number of a valid mission spelled in a YAML 1.1-only form: exit 2, located at it."""
+    text = yaml.safe_dump(d, sort_keys=False)
+    spots = [m for m in re.finditer(r"(?<=: )-?\d+(?:\.\d+)?(?=\n)", text)]
+    assert spots
+    m = spots[pick % len(spots)]
+    bad = text[: m.start()] + form + text[m.end() :]
+    rc, out, err, path = validate(bad.encode())
+    check_outcome(rc, out, err, path)
+    assert rc == 2, (form, out)
+    line = bad.count("\n", 0, m.start()) + 1
+    assert f"{path}:{line}:" in err and "YAML 1.1" in err, err
