@@ -509,7 +509,11 @@ def _report(
     write_plan(out / "plan.json", plan)
     lost = {e.vehicle: e.t_s - t0 for e in bridge.losses()}
     rep, _flight, verdict = analyse(
-        str(out / tlog_name), plan, airspeed_is_eas=airspeed_is_eas, lost_at_s=lost
+        str(out / tlog_name),
+        plan,
+        airspeed_is_eas=airspeed_is_eas,
+        lost_at_s=lost,
+        check_match=False,  # the plan just flown: no mismatch check (any start tolerance)
     )
     rep["schema"] = "skyform.fly-report/1"
     setpoints = {}

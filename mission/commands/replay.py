@@ -222,6 +222,7 @@ def analyse(
     airspeed_is_eas: bool | None = None,
     lost_at_s: dict[str, float] | None = None,
     plan_source: str = "",
+    check_match: bool = True,
 ) -> tuple[dict[str, Any], Flight, Any]:
     """The replay report (JSON-ready), the flight, and the compliance verdict (or None).
 
@@ -230,14 +231,15 @@ def analyse(
     (ArduPilot, real or skyform's SITL, reports EAS).  ``lost_at_s``: plan time
     each lost vehicle left the formation (its pairs stop counting in the formation error).
     ``plan_source``: the plan file's name, for the error when the plan does not match the log
-    (:func:`check_plan_matches`).
+    (:func:`check_plan_matches`; ``check_match=False`` skips it, for ``skyform fly``'s own
+    report of the plan it has just flown).
     """
     origin = dict(plan.origin) if plan is not None else None
     try:
         flight = load_flight(tlog, origin, origin_source="plan", airspeed_is_eas=airspeed_is_eas)
     except TlogError as e:
         raise InputError(Problem(tlog, 0, "", f"byte {e.offset}: {e.reason}")) from None
-    if plan is not None:
+    if plan is not None and check_match:
         check_plan_matches(plan, flight, plan_source or "--plan", tlog)
     notes = list(flight.notes)
     ids: dict[int, str] = {}
