@@ -247,9 +247,7 @@ def test_plan_cli_writes_a_verified_plan(tmp_path):
 
 def test_plan_cli_rejects_an_infeasible_start(tmp_path):
     text = (EXAMPLES / "formation_6.yaml").read_text()
-    bad = text.replace(
-        "initial: {north_m: -1, east_m: 1,", "initial: {north_m: -0.4, east_m: 1,"
-    )
+    bad = text.replace("initial: {north_m: -1, east_m: 1,", "initial: {north_m: -0.4, east_m: 1,")
     assert bad != text
     m = tmp_path / "bad.yaml"
     m.write_text(bad)
