@@ -224,6 +224,14 @@ class Tracker:
         course_err = float(wrap_pi(chi_ref + intercept - m.course_rad))
         w_cmd = w_ref + g.k_heading_per_s * course_err
         w_cap = max(g.limit_fraction * float(self.env.turn_rate_max(v_cmd)), abs(w_ref))
+        # the autopilot banks for the turn rate at the speed it flies (measured), so a turn
+        # rate admissible at the commanded speed flies tighter than r_min while the aircraft
+        # is still slower (seen rejoining a plan after a bridge restart): cap it there too
+        v_meas = m.airspeed_mps
+        if math.isfinite(v_meas) and v_meas > 0.0:
+            env = self.env
+            w_flown = min(v_meas / env.r_min_m, env.g_mps2 * math.tan(env.bank_max_rad) / v_meas)
+            w_cap = min(w_cap, w_flown)
         w_cmd = float(np.clip(w_cmd, -w_cap, w_cap))
 
         v_cmd, w_cmd = self._project(t, v_cmd, w_cmd)

@@ -124,7 +124,9 @@ def test_closed_loop_kinematic_vehicle_converges() -> None:
 @given(
     st.lists(
         st.tuples(
-            st.floats(-800, 800), st.floats(-800, 800), st.floats(-math.pi, math.pi),
+            st.floats(-800, 800),
+            st.floats(-800, 800),
+            st.floats(-math.pi, math.pi),
             st.floats(20, 70),
         ),
         min_size=5,
@@ -170,3 +172,19 @@ def test_autopilot_gains_keep_feedback_off_the_speed_limits() -> None:
         t = 0.1 * k
         sp = trk.update(Measured(t, 30.5 * t + 200.0, 0.0, 0.0, 0.0, 30.5))
     assert sp.airspeed_mps == pytest.approx(30.5, abs=1e-6)
+
+
+def test_a_slower_aircraft_is_never_asked_for_a_turn_tighter_than_r_min() -> None:
+    # far off to the left of a straight reference, the feedback wants a hard right turn; the
+    # command speed is the reference's 40 m/s but the aircraft flies 30 m/s (e.g. accelerating
+    # back onto a plan): the autopilot banks for the turn rate at 30 m/s, so the turn rate must
+    # be admissible there, not only at 40 m/s (before: 40/250 rad/s, a 188 m turn at 30 m/s)
+    env = airframe("c172p").envelope
+    tr = _straight_track()
+    last = None
+    for k in range(200):  # let the rate limit ramp the turn rate up to its cap
+        trk = Tracker(env, tr, last=last)
+        sp = trk.update(Measured(10.0 + 0.1 * k, 400.0, -900.0, 0.0, 0.0, 30.0))
+        last = sp
+        assert 30.0 / abs(sp.turn_rate_rps or 1e-9) >= env.r_min_m * (1 - 1e-6)
+    assert abs(last.turn_rate_rps) > 0.9 * 30.0 / env.r_min_m  # it does turn, at the limit
