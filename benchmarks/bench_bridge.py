@@ -18,6 +18,7 @@ received.  Frames are matched per vehicle by MAVLink sequence number, in order.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import multiprocessing as mp
 import os
@@ -124,7 +125,7 @@ def _vehicles(n: int, ports_q: mp.Queue, stop: mp.Event, out_q: mp.Queue) -> Non
     out_q.put(log)
 
 
-def run_case(n: int, rate_hz: float, seconds: float) -> dict[str, float]:
+def run_case(n: int, rate_hz: float, seconds: float, freeze_gc: bool = True) -> dict[str, float]:
     ctx = mp.get_context("fork")
     ports_q, out_q = ctx.Queue(), ctx.Queue()
     stop = ctx.Event()
@@ -143,6 +144,7 @@ def run_case(n: int, rate_hz: float, seconds: float) -> dict[str, float]:
     cfg = BridgeConfig(
         profile_config=ProfileConfig(rate_hz=5.0),
         failsafe=FailsafeConfig(planner_timeout_s=5.0, telemetry_timeout_s=5.0),
+        freeze_gc=freeze_gc,
     )
     b = Bridge(specs, ORIGIN, cfg).start()
     sent: list[list[tuple[int, int]]] = [[] for _ in range(n)]
@@ -175,6 +177,13 @@ def run_case(n: int, rate_hz: float, seconds: float) -> dict[str, float]:
         b.prepare(timeout_s=20)
         period = 1.0 / rate_hz
         sps = {f"v{i}": Setpoint(40.0, math.radians(3.0), 300.0) for i in range(n)}
+        gc_full = [0]
+
+        def on_gc(phase: str, info: dict[str, int]) -> None:
+            if phase == "stop" and info["generation"] == 2:
+                gc_full[0] += 1
+
+        gc.callbacks.append(on_gc)
         cpu0 = time.process_time()
         t0 = time.monotonic()
         k = 0
@@ -190,6 +199,7 @@ def run_case(n: int, rate_hz: float, seconds: float) -> dict[str, float]:
                 overrun += 1
         wall = time.monotonic() - t0
         cpu = time.process_time() - cpu0
+        gc.callbacks.remove(on_gc)
         time.sleep(0.3)  # let the last frames land
     finally:
         stop.set()
@@ -225,6 +235,8 @@ def run_case(n: int, rate_hz: float, seconds: float) -> dict[str, float]:
         "msgs_per_s": total / wall,
         "cpu_pct": 100 * cpu / wall,
         "overruns": overrun,
+        "gc_full_passes": gc_full[0],
+        "freeze_gc": freeze_gc,
     }
 
 
@@ -232,24 +244,35 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--cases", default="1x10,10x20,50x20,100x20,100x50")
+    ap.add_argument(
+        "--compare-gc",
+        action="store_true",
+        help="run every case twice, side by side: without gc.freeze (the bridge before issue 12) "
+        "and with it",
+    )
     args = ap.parse_args()
     print(
         f"bridge latency, planner submit -> vehicle receipt, UDP loopback, "
         f"{os.cpu_count()} cores, {args.seconds:g} s per case"
     )
     print(
-        f"{'N':>4} {'Hz':>4} {'sent':>7} {'drop':>5} {'msg/s':>7} {'p50 ms':>7} "
-        f"{'p99 ms':>7} {'max ms':>7} {'CPU %':>6} {'late':>5}"
+        f"{'N':>4} {'Hz':>4} {'gc':>6} {'sent':>7} {'drop':>5} {'msg/s':>7} {'p50 ms':>7} "
+        f"{'p99 ms':>7} {'max ms':>7} {'CPU %':>6} {'late':>5} {'full gc':>7}"
     )
+    modes = [False, True] if args.compare_gc else [True]
     for case in args.cases.split(","):
         n, r = case.split("x")
-        res = run_case(int(n), float(r), args.seconds)
-        print(
-            f"{res['n']:>4} {res['rate']:>4g} {res['sent']:>7} {res['dropped']:>5} "
-            f"{res['msgs_per_s']:>7.0f} {res['p50_ms']:>7.2f} {res['p99_ms']:>7.2f} "
-            f"{res['max_ms']:>7.2f} {res['cpu_pct']:>6.0f} {res['overruns']:>5}",
-            flush=True,
-        )
+        for freeze in modes:
+            gc.unfreeze()  # each case starts from the same collector state
+            res = run_case(int(n), float(r), args.seconds, freeze_gc=freeze)
+            print(
+                f"{res['n']:>4} {res['rate']:>4g} {'freeze' if freeze else 'plain':>6} "
+                f"{res['sent']:>7} {res['dropped']:>5} "
+                f"{res['msgs_per_s']:>7.0f} {res['p50_ms']:>7.2f} {res['p99_ms']:>7.2f} "
+                f"{res['max_ms']:>7.2f} {res['cpu_pct']:>6.0f} {res['overruns']:>5} "
+                f"{res['gc_full_passes']:>7}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":
