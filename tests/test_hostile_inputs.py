@@ -161,7 +161,8 @@ def test_yes_no_booleans_are_refused(tmp_path: Path) -> None:
         (["-o", "adir"], "adir: -o: is a directory"),
         (["-o", "/proc/x.json"], "/proc/x.json: -o: cannot create files in /proc"),
         (["-o", "k" * 300 + ".json"], "-o: a file name in the path is longer than 255 bytes"),
-        (["-o", "/dev/null"], "/dev/null: -o: exists and is not a regular file"),
+        # a FIFO here, never /dev/null: a regression (rename over it) would replace the device
+        (["-o", "afifo"], "afifo: -o: exists and is not a regular file"),
         (["-o", "afile/x.json"], "-o: afile is not a directory"),
         (["-o", "same.png", "--plot", "same.png"], "--plot: is the same file as -o"),
     ],
@@ -170,6 +171,7 @@ def test_plan_outputs_checked_before_planning(tmp_path: Path, out: list[str], ne
     m = write(tmp_path, "m.yaml", FAST)
     (tmp_path / "adir").mkdir()
     (tmp_path / "afile").write_text("x")
+    os.mkfifo(tmp_path / "afifo")
     before = listing(tmp_path)
     res = cli("plan", str(m), *out, cwd=tmp_path)
     bad_input(res, needle)
