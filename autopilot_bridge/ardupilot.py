@@ -75,8 +75,19 @@ CMD_SET_MESSAGE_INTERVAL = 511
 #: vehicle seconds to bank into a failsafe loiter: its tangent point is placed this far beyond
 #: where the loiter takes over, so the entry turn builds up gently instead of chasing the circle
 LOITER_ROLL_IN_S = 1.5
-#: vehicle seconds between refreshes of ArduPlane's own fallback loiter point (module docstring)
-FALLBACK_PERIOD_S = 2.0
+#: vehicle seconds between refreshes of ArduPlane's own fallback loiter point (module docstring).
+#: The point is placed where the aircraft will be when the roll override lapses after *this*
+#: refresh; a link that dies up to one period later makes it that stale.  At 2 s the real
+#: ArduPlane (plane model, 18 m/s) joined its circle 13-30 m off and its L1 capture turned
+#: inside r_min in 1 of 5 cut-link flights (-21 m); 0.5 s keeps the error under ~10 m.
+FALLBACK_PERIOD_S = 0.5
+#: the smallest failsafe / fallback loiter radius over the smallest admissible one.  ArduPlane
+#: flies those loiters with its own L1 loop, whose radial-error feedback banks beyond the
+#: circle's steady bank for seconds after it takes over: at 1.3 x r_min (steady bank 14 deg on
+#: the plane model at 18 m/s, ~18 at r_min) that capture turned inside r_min in 2 of 10
+#: cut-link flights against the real ArduPlane (by 21 and 32 m; the others +2 to +19 m); at 2 x
+#: r_min the margin was +35 to +60 m in 3 of 3
+LOITER_FACTOR_FLOOR = 2.0
 STREAMED = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
 
 
@@ -156,6 +167,7 @@ class ArduPlaneGuided(AutopilotProfile):
     autopilot_label = "ArduPilot"
     #: vehicle seconds the last roll override outranks a failsafe loiter (GUIDED_TIMEOUT)
     override_hold_s = 3.0
+    loiter_factor_floor = LOITER_FACTOR_FLOOR
 
     def __init__(self, ctx: VehicleContext) -> None:
         super().__init__(ctx)
@@ -369,7 +381,8 @@ class ArduPlaneGuided(AutopilotProfile):
         ctx = self.ctx
         self._next_fallback = now + FALLBACK_PERIOD_S / ctx.config.time_scale
         # flown at the last speed target, which nobody can change once the link is gone
-        r = loiter_radius_at(ctx.envelope, sp.airspeed_mps, ctx.config.loiter_radius_factor)
+        factor = max(ctx.config.loiter_radius_factor, self.loiter_factor_floor)
+        r = loiter_radius_at(ctx.envelope, sp.airspeed_mps, factor)
         lat, lon = self._tangent_loiter(st, r)
         f = ctx.link.command_int(
             MAV.MAV_CMD_DO_REPOSITION,

@@ -198,6 +198,9 @@ class AutopilotProfile(ABC):
     autopilot: ClassVar[int] = 0
     #: the autopilot family as a refusal names it ("ArduPilot", "PX4")
     autopilot_label: ClassVar[str] = ""
+    #: the failsafe loiter's radius is at least this x the smallest admissible one, whatever
+    #: ``ProfileConfig.loiter_radius_factor`` says (room for the autopilot's own capture of it)
+    loiter_factor_floor: ClassVar[float] = 1.0
 
     def __init__(self, ctx: VehicleContext) -> None:
         self.ctx = ctx
@@ -259,7 +262,8 @@ class AutopilotProfile(ABC):
             if st is not None and math.isfinite(st.airspeed_mps)
             else (env.v_min_mps + env.v_max_mps) / 2
         )
-        return safe_loiter_plan(env, v_now, self.ctx.config.loiter_radius_factor)
+        factor = max(self.ctx.config.loiter_radius_factor, self.loiter_factor_floor)
+        return safe_loiter_plan(env, v_now, factor)
 
     @property
     def stream_period_s(self) -> float:

@@ -9,7 +9,7 @@ import time
 import pytest
 from _bridge_sitl import fly_for, flying, heading_rate, mission, wait_sim
 
-from autopilot_bridge.ardupilot import LOITER_ROLL_IN_S, ArduPlaneGuided
+from autopilot_bridge.ardupilot import LOITER_FACTOR_FLOOR, LOITER_ROLL_IN_S, ArduPlaneGuided
 from autopilot_bridge.bridge import Bridge, BridgeConfig
 from autopilot_bridge.failsafe import Failsafe, FailsafeConfig, VehicleStatus
 from autopilot_bridge.profile import ProfileConfig, Setpoint
@@ -67,9 +67,7 @@ def test_cut_links_loiter_the_cut_vehicles_and_the_others_carry_on():
         assert math.hypot(c2[0] - st2.north_m, c2[1] - st2.east_m) < r2 + 6.0 * 40.0
         assert math.hypot(c2[0] - 0.0, c2[1] - 200.0) > 100.0
         here = rf.vehicle("v2").vehicle.state()
-        assert math.hypot(here.north_m - c2[0], here.east_m - c2[1]) == pytest.approx(
-            r2, rel=0.25
-        )
+        assert math.hypot(here.north_m - c2[0], here.east_m - c2[1]) == pytest.approx(r2, rel=0.25)
         for ev in losses.values():
             assert ev.kind == "telemetry" and ev.loitered
             # declared after 1.5 s of silence (vehicle time), not much later
@@ -89,7 +87,9 @@ def test_cut_links_loiter_the_cut_vehicles_and_the_others_carry_on():
         assert math.hypot(center[0] - want[0], center[1] - want[1]) < 5.0
         env = airframe("c172p").envelope
         assert radius >= env.r_min_m
-        assert radius == pytest.approx(safe_loiter_plan(env, 40.0).radius_m, rel=0.05)
+        # ArduPlane's own L1 captures it: 2 x the smallest admissible radius (LOITER_FACTOR_FLOOR)
+        want_r = safe_loiter_plan(env, 40.0, LOITER_FACTOR_FLOOR).radius_m
+        assert radius == pytest.approx(want_r, rel=0.05)
         assert rf.vehicle("v1").personality.mode == 15
         # the link comes back: the loiter is then acknowledged (retried until it is)
         b.link("v1").rx_enabled = True
@@ -118,7 +118,7 @@ def test_planner_stop_sends_every_vehicle_to_a_loiter():
             center, _ = _guided_point(rf, v)
             # loiter centre: a radius to the right of the track a few seconds past the stop point
             d = math.hypot(center[0] - positions[v][0], center[1] - positions[v][1])
-            r = safe_loiter_plan(airframe("c172p").envelope, 40.0).radius_m
+            r = safe_loiter_plan(airframe("c172p").envelope, 40.0, LOITER_FACTOR_FLOOR).radius_m
             assert 0.95 * r <= d <= math.hypot(r, 40.0 * 8.0), (d, r)
         assert all(r.loiter_acked for r in b.report())
 
@@ -149,9 +149,7 @@ def test_lockstep_vehicle_clock_failsafe_follows_simulation_time():
     and planner silence is measured in simulated seconds however fast the steps run."""
     spec = mission(1)
     fleet = Fleet(spec)
-    cfg = BridgeConfig(
-        profile_config=ProfileConfig(), vehicle_clock=lambda: fleet.time_s
-    )
+    cfg = BridgeConfig(profile_config=ProfileConfig(), vehicle_clock=lambda: fleet.time_s)
     b = Bridge.from_mission(spec, cfg)
     free = threading.Event()
     free.set()

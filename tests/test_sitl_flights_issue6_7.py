@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from autopilot_bridge.ardupilot import LOITER_FACTOR_FLOOR
 from mission.flight import FlightOptions, FlightRecord, fly_sim
 from mission.report import FlightReport, build_report
 from mission.schema import load_mission
@@ -303,7 +304,7 @@ def test_lf_lost_vehicle_loiters(leader_follower):
     f = leader_follower
     ev = f.rec.losses[0]
     a = f.flown("a")
-    r = safe_loiter_plan(f.spec.vehicles[0].envelope, 40.0).radius_m
+    r = safe_loiter_plan(f.spec.vehicles[0].envelope, 40.0, LOITER_FACTOR_FLOOR).radius_m
     late = a["t_s"] >= ev.vehicle_t_s + 20.0
     assert late.sum() > 600
     n, e = a["north_m"][late], a["east_m"][late]
