@@ -139,7 +139,7 @@ def test_fly_killed_mid_flight_resumes_from_telemetry(tmp_path: Path) -> None:
         except subprocess.TimeoutExpired:
             sitl.kill()
     say = second.stdout + second.stderr
-    assert second.returncode in (0, 1), say  # 1: see the xfail at the end
+    assert second.returncode == 0, say
     assert "the interrupted run's log is flight.tlog" in say
     assert say.count("rejoins the plan") == 4 and "cannot rejoin" not in say
     # the first log: recovered under its final name, nothing lost up to the kill, replays
@@ -148,7 +148,7 @@ def test_fly_killed_mid_flight_resumes_from_telemetry(tmp_path: Path) -> None:
     rc1, rep1 = _replay(tlog1, out / "plan.json")
     rc2, rep2 = _replay(tlog2, out / "plan.json")
     assert rc1 == 0, rep1["compliance"]  # the first run, up to the kill: compliant
-    assert rc2 in (0, 1) and rep2["vehicles"], rep2
+    assert rep2["vehicles"], rep2
     v1 = {v["id"]: v for v in rep1["vehicles"]}
     v2 = {v["id"]: v for v in rep2["vehicles"]}
     for vid in "abcd":
@@ -171,12 +171,10 @@ def test_fly_killed_mid_flight_resumes_from_telemetry(tmp_path: Path) -> None:
     rep = json.loads((out / "report-2.json").read_text())
     assert rep["complete"] and all(s["admissible"] for s in rep["setpoints"].values())
     assert rep["formation"]["rms_m"] < 15.0
-    if rc2 != 0 or not rep["compliant"]:
-        bad = {
-            vid: [n for n, c in v["checks"].items() if not c["ok"]]
-            for vid, v in rep2["compliance"]["vehicles"].items()
-        }
-        # known shortfall: rejoining from the fallback loiter ~90 m ahead of the reference,
-        # the autopilot flies a turn 2-3 m tighter than r_min for ~2 s (the tracker caps the
-        # turn rate at the commanded speed, not the slower flown one)
-        pytest.xfail(f"resumed flight not compliant: {bad}")
+    # the resumed flight is compliant too (it used to fly 2-3 m inside r_min for ~2 s rejoining
+    # from ~90 m ahead: the tracker capped the turn rate at the commanded speed, not the flown)
+    bad = {
+        vid: [n for n, c in v["checks"].items() if not c["ok"]]
+        for vid, v in rep2["compliance"]["vehicles"].items()
+    }
+    assert rc2 == 0 and rep["compliant"], bad
