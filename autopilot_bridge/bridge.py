@@ -84,8 +84,8 @@ class BridgeConfig:
         freeze_gc: move every object alive at :meth:`Bridge.start` into the cyclic garbage
             collector's permanent generation (:func:`gc.freeze`).  Its full passes otherwise
             walk the whole interpreter (numpy, scipy, pymavlink's dialect, the plan) and stall
-            the hub thread 20-50 ms every few seconds at 100 vehicles x 20 Hz: the p99 latency
-            misses of issue 5.  Frozen objects are still freed by reference counting.
+            every thread 20-50 ms about once in 10 s at 100 vehicles x 20 Hz (one or two
+            whole batches late).  Frozen objects are still freed by reference counting.
         tlog_flush_s: flush the flight log at least this often, s (0: every record, so a
             ground process killed mid-flight loses nothing it had received or sent).
     """
