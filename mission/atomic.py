@@ -10,27 +10,11 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-_UMASK_LOCK = threading.Lock()
-
-
-def current_umask() -> int:
-    """The process umask (e.g. ``0o022``), read without changing it where the OS allows."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    with _UMASK_LOCK:  # elsewhere: set and restore (the only portable way to read it)
-        old = os.umask(0o077)
-        os.umask(old)
-    return old
+from sim.atomic import current_umask
 
 
 def file_mode(private: bool = False) -> int:
