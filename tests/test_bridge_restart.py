@@ -15,35 +15,17 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from _ports import formation_on_free_ports
 
 from autopilot_bridge.tlog import read_tlog
 
 ROOT = Path(__file__).resolve().parents[1]
-FORMATION = ROOT / "examples" / "formation_c172p_4.yaml"
-
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = int(s.getsockname()[1])
-    s.close()
-    return port
-
-
-def _mission(tmp_path: Path) -> Path:
-    text = FORMATION.read_text()
-    for i in range(1, 5):
-        text = text.replace(f"udpout:127.0.0.1:1456{i}", f"udpout:127.0.0.1:{_free_port()}")
-    p = tmp_path / "formation.yaml"
-    p.write_text(text)
-    return p
 
 
 def _cli(*args: str) -> list[str]:
@@ -63,7 +45,7 @@ def _replay(tlog: Path, plan: Path) -> tuple[int, dict]:
 
 
 def test_resume_refuses_a_folder_that_never_flew(tmp_path: Path) -> None:
-    mission = _mission(tmp_path)
+    mission = formation_on_free_ports(tmp_path)[0]
     empty = tmp_path / "nothing"
     empty.mkdir()
     r = subprocess.run(
@@ -82,7 +64,7 @@ def test_resume_refuses_a_folder_that_never_flew(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_fly_killed_mid_flight_resumes_from_telemetry(tmp_path: Path) -> None:
-    mission = _mission(tmp_path)
+    mission = formation_on_free_ports(tmp_path)[0]
     out = tmp_path / "flight"
     sitl = subprocess.Popen(
         _cli("sitl", str(mission), "--processes", "1"),

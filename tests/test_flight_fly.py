@@ -9,7 +9,6 @@ like a real ArduPlane, so ``fly`` runs with its defaults (no ``--tas``).
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import threading
@@ -17,29 +16,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from _ports import formation_on_free_ports
+
 from mission.schema import load_mission
 from sim.fleet import Fleet
-
-ROOT = Path(__file__).resolve().parents[1]
-FORMATION = ROOT / "examples" / "formation_c172p_4.yaml"
-
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return int(port)
-
-
-def _mission(tmp_path: Path) -> Path:
-    """The bundled formation with a free loopback port per vehicle."""
-    text = FORMATION.read_text()
-    for i in range(1, 5):
-        text = text.replace(f"udpout:127.0.0.1:1456{i}", f"udpout:127.0.0.1:{_free_port()}")
-    p = tmp_path / "formation.yaml"
-    p.write_text(text)
-    return p
 
 
 @contextmanager
@@ -72,7 +52,7 @@ def _fly(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
 
 
 def test_fly_refuses_with_one_line_per_problem(tmp_path: Path) -> None:
-    mission = _mission(tmp_path)
+    mission = formation_on_free_ports(tmp_path)[0]
 
     def tamper(fleet: Fleet) -> None:
         a = next(sv for sv in fleet.vehicles if sv.spec.id == "a")
@@ -97,7 +77,7 @@ def test_fly_refuses_with_one_line_per_problem(tmp_path: Path) -> None:
 
 
 def test_fly_checks_then_flies_a_sitl_fleet(tmp_path: Path) -> None:
-    mission = _mission(tmp_path)
+    mission = formation_on_free_ports(tmp_path)[0]
     out = tmp_path / "flight"
     with sitl(mission) as fleet:
         dry = _fly(str(mission), "--timeout", "5")

@@ -32,6 +32,7 @@ from tests._mavfuzz import (
 )
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # isort: skip
+from _ports import free_udp_ports
 
 M = mavlink
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,16 +108,6 @@ def test_fuzzed_bridge_telemetry_path_stays_healthy_long(seed):
     _fuzz_bridge("udpout", seed, batches=30, per_batch=1000)
 
 
-def _free_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
 def _recv_all(s: socket.socket, seconds: float) -> list:
     p = M.MAVLink(None)
     out = []
@@ -133,7 +124,7 @@ def _recv_all(s: socket.socket, seconds: float) -> list:
 
 def test_fuzzed_skyform_sitl_process_survives_and_exits_0(tmp_path):
     """The real CLI: two vehicles, one of them fuzzed; no worker dies, both still answer."""
-    ports = _free_ports(4)
+    ports = free_udp_ports(4)
     text = (ROOT / "examples" / "formation_c172p_4.yaml").read_text()
     for i, p in enumerate(ports):
         text = text.replace(f"udpout:127.0.0.1:1456{i + 1}", f"udpout:127.0.0.1:{p}")

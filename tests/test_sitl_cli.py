@@ -4,35 +4,16 @@ from __future__ import annotations
 
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from _ports import formation_on_free_ports
+
 from tests._sitl import mavutil
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "formation_c172p_4.yaml"
-
-
-def _free_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
-def _mission(tmp_path: Path) -> tuple[Path, list[int]]:
-    text = EXAMPLE.read_text()
-    ports = _free_ports(4)
-    for i, p in enumerate(ports):
-        text = text.replace(f"udpout:127.0.0.1:1456{i + 1}", f"udpout:127.0.0.1:{p}")
-    path = tmp_path / "m.yaml"
-    path.write_text(text)
-    return path, ports
 
 
 def _start(args: list[str]) -> subprocess.Popen:
@@ -54,7 +35,7 @@ def _wait_listening(p: subprocess.Popen, n: int) -> list[str]:
 
 
 def test_sitl_cli_serves_every_vehicle_and_stops_at_duration(tmp_path):
-    path, ports = _mission(tmp_path)
+    path, ports = formation_on_free_ports(tmp_path, "m.yaml")
     p = _start([str(path), "--speedup", "10", "--duration", "40"])
     try:
         lines = _wait_listening(p, 4)
@@ -77,7 +58,7 @@ def test_sitl_cli_serves_every_vehicle_and_stops_at_duration(tmp_path):
 
 
 def test_sitl_cli_stops_cleanly_on_ctrl_c(tmp_path):
-    path, _ = _mission(tmp_path)
+    path, _ = formation_on_free_ports(tmp_path, "m.yaml")
     p = _start([str(path), "--speedup", "2"])
     try:
         _wait_listening(p, 4)
