@@ -131,6 +131,8 @@ class VehicleReport:
         loss: the failsafe event, if any.
         loiter_acked: the loiter command was ACCEPTED (None when none was sent).
         sent, received, bad, retries, timeouts: link counters.
+        invalid: CRC-correct messages dropped whole because a field was NaN, infinite or out
+            of range (:func:`autopilot_bridge.telemetry.check_message`).
         rejections: commands refused while streaming (command id, MAV_RESULT).
         error: prepare failure message ('' when none).
         tracking: telemetry-confirmed following, weighted RMS of measured minus commanded
@@ -150,6 +152,7 @@ class VehicleReport:
     rejections: tuple[tuple[int, int], ...]
     error: str
     tracking: dict[str, float]
+    invalid: int = 0
 
 
 class Bridge:
@@ -462,6 +465,7 @@ class Bridge:
                     tuple((c, r) for _, c, r in v.profile.rejections),
                     v.error,
                     v.profile.tracking.summary(),
+                    s.invalid,
                 )
             )
         return out

@@ -231,6 +231,7 @@ class FlightReport:
                         "sent": b.sent,
                         "received": b.received,
                         "bad": b.bad,
+                        "invalid": b.invalid,
                         "retries": b.retries,
                         "timeouts": b.timeouts,
                         "rejections": [list(x) for x in b.rejections],

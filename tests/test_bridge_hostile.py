@@ -226,3 +226,36 @@ def test_turn_rate_stays_finite_at_ninety_degrees_pitch():
         m.pack(mav)
         tr.update(m, 1.0)
     assert tr.state().turn_rate_rps == pytest.approx(0.2)
+
+
+def test_the_bridge_report_counts_the_invalid_messages():
+    """What the link dropped shows in the end-of-flight report (``skyform fly``/``sim``'s
+    report.json, ``vehicles[].bridge.invalid``), not only in the link's counters."""
+    from autopilot_bridge.bridge import Bridge, BridgeConfig
+    from planner.airframes import airframe
+    from planner.spec import InitialState, VehicleSpec
+
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    port = vehicle.getsockname()[1]
+    env = airframe("c172p").envelope
+    spec = VehicleSpec(
+        "a", SYSID, "c172p", env, InitialState(0, 0, 300, 0, 40), f"udpout:127.0.0.1:{port}"
+    )
+    origin = {"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 500.0}
+    b = Bridge([spec], origin, BridgeConfig(freeze_gc=False)).start()
+    try:
+        b.link("a").send_heartbeat()  # the bridge speaks first; we answer to where it sent from
+        _, bridge_addr = vehicle.recvfrom(4096)
+        mav = M.MAVLink(None, srcSystem=SYSID, srcComponent=1)
+        bad = _bad_telemetry(mav)
+        for m in bad:
+            vehicle.sendto(bytes(m.pack(mav)), bridge_addr)
+        deadline = time.monotonic() + 3.0
+        while b.link("a").stats.invalid < len(bad) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        (rep,) = b.report()
+        assert rep.invalid == len(bad) and rep.received == 0
+    finally:
+        b.close(loiter=False)
+        vehicle.close()
