@@ -266,6 +266,7 @@ class Bridge:
             self._old_switch = sys.getswitchinterval()
             sys.setswitchinterval(si)
         if cfg.freeze_gc:
+            gc.collect()  # garbage frozen now would never be collected
             gc.freeze()
         self.hub.start()
         self._started = True
