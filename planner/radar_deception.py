@@ -564,9 +564,13 @@ def _uav_eval(
     # local-only conditions (N, O): climb rate, 0 < lam < 1, steady at the horizon's end
     loc = (
         valid
-        # lam' is quadratic inside a step and may exceed its samples by < q1: add it
+        # climb rate lam' D_up.  Inside a step lam' = q1 (n1 + 2 n2 s + j s^2), s in [0, 1],
+        # whose vertex s = -n2 j is an integer: lam' is monotone over the step, so its samples
+        # bound it exactly (sample 0 was checked the step before, or is 0 at the start).  No
+        # extra margin: one quantum q1 |D_up| may exceed the limit, and the steady state
+        # lam' = 0 (climb 0) must stay admissible for the backup (recursive feasibility).
         & np.all(
-            (np.abs(l1[..., 1:]) + q1_) * np.abs(du)[:, None, None] <= e.climb[:, None, None],
+            np.abs(l1[..., 1:]) * np.abs(du)[:, None, None] <= e.climb[:, None, None],
             axis=2,
         )
         & np.all((lam[..., 1:] >= LAM_MIN) & (lam[..., 1:] <= LAM_MAX), axis=2)

@@ -449,6 +449,93 @@ def test_random_missions_distributed_equals_centralised(spec: MissionSpec) -> No
         assert np.array_equal(a[k], b[k]), k
 
 
+def _climb_quantum_mission() -> MissionSpec:
+    """The mission hypothesis found (test_random_missions_zero_violations): 7 UAVs parallel to
+    a phantom flying over their common radar; for v2 one lam' quantum q1 times the height
+    difference |D_up| = 2816 m is 1.00002 m/s, just over its 1 m/s climb limit."""
+    slow = Envelope(
+        v_stall_mps=79.16666666666667,
+        v_min_mps=142.5,
+        v_max_mps=237.5,
+        bank_max_rad=0.4363323129985824,
+        r_min_m=12334.853745671795,
+        accel_max_mps2=1.0,
+        turn_accel_max_rps2=0.0625,
+        climb_rate_max_mps=1.0,
+    )
+    fast = Envelope(
+        v_stall_mps=103.90625000000001,
+        v_min_mps=187.03125,
+        v_max_mps=267.1875,
+        bank_max_rad=0.4363323129985824,
+        r_min_m=15611.299271865866,
+        accel_max_mps2=1.0,
+        turn_accel_max_rps2=0.0625,
+        climb_rate_max_mps=1.0,
+    )
+    vehicles = []
+    for i in range(7):
+        env, start = (
+            (fast, InitialState(1312.5, 0.0, 1584.0, 0.0, 213.75))
+            if i == 2
+            else (slow, InitialState(1500.0, 0.0, 1408.0, 0.0, 190.0))
+        )
+        vehicles.append(
+            VehicleSpec(f"v{i}", i + 1, "custom", env, start, f"udpout:127.0.0.1:{14561 + i}")
+        )
+    phantom_env = Envelope(
+        v_stall_mps=166.25,
+        v_min_mps=332.5,
+        v_max_mps=427.5,
+        bank_max_rad=0.5235987755982988,
+        r_min_m=32278.414178211693,
+        accel_max_mps2=1.0,
+        turn_accel_max_rps2=0.03125,
+    )
+    task = {
+        "type": "radar_deception",
+        "dt_s": 1.0,
+        "duration_max_s": 10.0,
+        "phantom": {
+            "north_m": 0.0,
+            "east_m": 0.0,
+            "up_m": 2816.0,
+            "heading_rad": 0.0,
+            "airspeed_mps": 380.0,
+            "envelope": phantom_env,
+        },
+        "goal": {"north_m": 5000.0, "east_m": 0.0, "radius_m": 300.0},
+        "radars": [{"north_m": 3000.0, "east_m": 0.0, "up_m": 0.0}] * 7,
+    }
+    return MissionSpec(
+        "t", {"lat_deg": 0.0, "lon_deg": 0.0, "alt_m": 0.0}, tuple(vehicles), None, task
+    )
+
+
+@pytest.mark.parametrize("distributed", [False, True])
+def test_backup_admissible_when_one_lam_rate_quantum_exceeds_climb_limit(
+    distributed: bool,
+) -> None:
+    """Regression: the climb check added one quantum q1 to |lam'| (a made-up in-step overshoot),
+    so the steady state lam' = 0 of v2 (climb rate 0) counted as inadmissible, its backup was
+    rejected at step 0 and the run died with "recursive feasibility broken".  lam' is monotone
+    inside a step (its vertex -n2/j is an integer), so the samples bound it exactly."""
+    spec = _climb_quantum_mission()
+    prob = rd.RadarDeceptionProblem.from_spec(spec)
+    v2 = prob.make_agents()[2]
+    assert isinstance(v2, rd.DeceptionAgent)
+    assert v2.q1 * (prob.phantom0.up_m - v2.radar[2]) > v2.env.climb_rate_max_mps  # the trap
+    res = rd.solve(spec, distributed=distributed)
+    assert_feasible(res)
+    assert res.run.choices  # it planned
+    # every committed lam' keeps the climb rate within the limit (samples bound the step)
+    for a in res.run.agents:
+        assert isinstance(a, rd.DeceptionAgent)
+        du = abs(prob.phantom0.up_m - a.radar[2])
+        lamd = np.array(a.samples)[:, 8]
+        assert np.all(np.abs(lamd) * du <= a.env.climb_rate_max_mps)
+
+
 def test_wind_makes_airspeed_air_relative() -> None:
     """With a steady wind the UAVs' airspeed/heading are air-relative, still admissible."""
     spec = make_spec(
