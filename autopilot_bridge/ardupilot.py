@@ -82,11 +82,11 @@ LOITER_ROLL_IN_S = 1.5
 #: inside r_min in 1 of 5 cut-link flights (-21 m); 0.5 s keeps the error under ~10 m.
 FALLBACK_PERIOD_S = 0.5
 #: the smallest failsafe / fallback loiter radius over the smallest admissible one.  ArduPlane
-#: flies those loiters with its own L1 loop, whose radial-error feedback banks beyond the
-#: circle's steady bank for seconds after it takes over: at 1.3 x r_min (steady bank 14 deg on
-#: the plane model at 18 m/s, ~18 at r_min) that capture turned inside r_min in 2 of 10
-#: cut-link flights against the real ArduPlane (by 21 and 32 m; the others +2 to +19 m); at 2 x
-#: r_min the margin was +35 to +60 m in 3 of 3
+#: flies those loiters with its own L1 loop, which banks past the circle's steady bank while it
+#: takes over.  Against the real ArduPlane (plane model, 18 m/s) the worst turn-radius margin of
+#: the cut-link flights that stayed compliant was +2..+19 m at 1.3 x and +35..+60 m at 2 x; the
+#: violations (1 flight in 5, -21..-32 m, both factors) fall in the ~1 s hand-over from the
+#: lapsed roll override, which the radius does not cure (open: issue 11)
 LOITER_FACTOR_FLOOR = 2.0
 STREAMED = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
 
