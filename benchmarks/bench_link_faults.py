@@ -4,7 +4,7 @@ Runs ``skyform sim`` (the real CLI, a subprocess per case) on the c172p formatio
 a grid of link impairments (``--link-loss`` x ``--link-delay-ms``, plus Gilbert-Elliott fades)
 and judges every case from what it wrote: flown-compliance violations (report.json), whether
 the failsafe loitered exactly the vehicles whose telemetry stopped for more than 1.5 s
-(:func:`mission.linkcheck.check_failsafe` on the tlog), the vehicles lost, the formation RMS
+(:func:`mission.linkcheck.check_run_folder` on the tlog), the vehicles lost, the formation RMS
 (pairwise-distance error of the vehicles still in formation).  Cases fan out over a
 ``dask.distributed.LocalCluster`` (one process per worker) when Dask is installed
 (``pip install -e '.[bench]'``), else run one after another.
@@ -38,7 +38,7 @@ FADES = ((2.5, 12.0),)
 
 def run_case(case: dict[str, Any]) -> dict[str, Any]:
     """Fly one case (a subprocess) and judge it; a JSON-ready row."""
-    from mission.linkcheck import check_failsafe
+    from mission.linkcheck import check_run_folder
     from mission.schema import load_mission
 
     mission = ROOT / "examples" / f"{case['example']}.yaml"
@@ -75,17 +75,7 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
         link = json.loads((out / "link.json").read_text())
         spec = load_mission(mission)
         sysids = {v.sysid: v.id for v in spec.vehicles}
-        imp = link["impairment"]
-        spread = imp["jitter_s"] + (imp["reorder_s"] if imp["reorder"] > 0 else 0.0)
-        fs = check_failsafe(
-            out / "flight.tlog",
-            sysids,
-            link["losses"],
-            rep["flight"]["t_guided_s"],
-            rep["flight"]["t_end_s"],
-            delay_s=imp["delay_s"],
-            spread_s=spread,
-        )
+        fs = check_run_folder(out, sysids)
         violations = [
             f"{v['id']}:{name}"
             for v in rep["vehicles"]

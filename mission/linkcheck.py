@@ -19,6 +19,7 @@ reads the log only (``tlog``), plus the failsafe events of the report.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -170,3 +171,27 @@ def check_failsafe(
                     f"gap of more than {low:.2f} s before it (longest {longest:.2f} s)"
                 )
     return res
+
+
+def check_run_folder(out: str | Path, sysids: dict[int, str]) -> FailsafeCheck:
+    """:func:`check_failsafe` for a ``skyform sim --link-*`` output folder: its ``flight.tlog``,
+    the losses and guidance times of ``report.json`` and the impairment of ``link.json``.
+
+    Args:
+        out: the output folder.
+        sysids: MAVLink system id -> vehicle id.
+    """
+    out = Path(out)
+    rep = json.loads((out / "report.json").read_text())
+    link = json.loads((out / "link.json").read_text())
+    imp = link["impairment"]
+    spread = imp["jitter_s"] + (imp["reorder_s"] if imp["reorder"] > 0 else 0.0)
+    return check_failsafe(
+        out / "flight.tlog",
+        sysids,
+        link["losses"],
+        rep["flight"]["t_guided_s"],
+        rep["flight"]["t_end_s"],
+        delay_s=imp["delay_s"],
+        spread_s=spread,
+    )

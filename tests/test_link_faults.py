@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from mission.linkcheck import check_failsafe
+from mission.linkcheck import check_run_folder
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "formation_c172p_4.yaml"
@@ -38,17 +38,7 @@ def _sim(out: Path, *args: str, timeout: float = 400) -> subprocess.CompletedPro
 def _judge(out: Path) -> tuple[dict[str, Any], dict[str, Any], Any]:
     rep = json.loads((out / "report.json").read_text())
     link = json.loads((out / "link.json").read_text())
-    imp = link["impairment"]
-    spread = imp["jitter_s"] + (imp["reorder_s"] if imp["reorder"] > 0 else 0.0)
-    fs = check_failsafe(
-        out / "flight.tlog",
-        SYSIDS,
-        link["losses"],
-        rep["flight"]["t_guided_s"],
-        rep["flight"]["t_end_s"],
-        delay_s=imp["delay_s"],
-        spread_s=spread,
-    )
+    fs = check_run_folder(out, SYSIDS)
     return rep, link, fs
 
 
