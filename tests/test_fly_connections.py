@@ -178,9 +178,10 @@ class PtyRadio:
 
 
 def test_fly_over_a_serial_radio(tmp_path):
-    from test_flight_fly import _free_port, sitl
+    from _ports import free_udp_ports
+    from test_flight_fly import sitl
 
-    port = _free_port()
+    (port,) = free_udp_ports(1)
     sitl_mission = _one_vehicle_mission(tmp_path / "sitl.yaml", f"udpout:127.0.0.1:{port}")
     radio = PtyRadio(port)
     try:

@@ -17,7 +17,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -26,6 +25,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from _ports import free_udp_ports
 
 from planner.atmosphere import tas_to_eas
 from tests._sitl import mavutil
@@ -57,16 +57,10 @@ mission:
 """
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture
 def sitl(tmp_path: Path) -> Iterator[tuple[int, subprocess.Popen[str]]]:
     """``skyform sitl`` serving one c172p at real time; yields (port, process)."""
-    port = _free_port()
+    (port,) = free_udp_ports(1)
     lat, lon, alt = ORIGIN
     mission = tmp_path / "clients.yaml"
     mission.write_text(MISSION.format(lat=lat, lon=lon, alt=alt, port=port))
