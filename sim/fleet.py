@@ -452,16 +452,29 @@ def run_sitl(
             procs.append(p)
             conns.append(r)
         t_end = time.monotonic() + 120
-        while len(addresses) < len(ids) and not interrupted.is_set():
+        # Workers start in parallel, so wait for every one before naming a failure: the error
+        # reported is the first vehicle's in mission order, not whichever worker lost the race.
+        started: dict[int, tuple[str, object]] = {}
+        while len(started) < len(groups) and not interrupted.is_set():
             if time.monotonic() > t_end:
                 raise RuntimeError("the SITL workers did not start within 120 s")
-            for kind, payload in receive(0.2):
-                if kind == "error":
-                    raise RuntimeError(str(payload))
-                addresses.update(payload)  # type: ignore[arg-type]
-            died = dead_workers()
-            if died and len(addresses) < len(ids):
-                raise RuntimeError("; ".join(died))
+            pending = [conns[k] for k in range(len(groups)) if k not in started]
+            for c in mp_connection.wait(pending, 0.2):
+                k = conns.index(c)  # type: ignore[arg-type]
+                try:
+                    started[k] = c.recv()  # type: ignore[union-attr]
+                except (EOFError, OSError):
+                    p = procs[k]
+                    p.join(timeout=1)
+                    code = p.exitcode
+                    how = f"killed by signal {-code}" if code and code < 0 else f"exit code {code}"
+                    why = f"SITL worker (pid {p.pid}) died, {how}"
+                    started[k] = ("error", f"{_vehicles(groups[k], sysids)} stopped: {why}")
+        errors = [started[k][1] for k in sorted(started) if started[k][0] == "error"]
+        if errors:
+            raise RuntimeError(str(errors[0]))
+        for _kind, payload in started.values():
+            addresses.update(payload)  # type: ignore[arg-type]
         if not interrupted.is_set():
             if on_ready is not None:
                 on_ready({i: addresses[i] for i in ids})
