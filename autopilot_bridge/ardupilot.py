@@ -63,8 +63,8 @@ from autopilot_bridge.telemetry import (
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_MODE_FLAG_SAFETY_ARMED,
 )
-from planner.atmosphere import tas_to_eas
-from planner.loiter import loiter_radius_at, tangent_loiter_centre
+from planner.core.atmosphere import tas_to_eas
+from planner.core.loiter import loiter_radius_at, tangent_loiter_centre
 
 GUIDED = 15
 TYPE_MASK_ROLL_ONLY = 198  # ignore pitch rate(2), yaw rate(4), throttle(64), attitude(128)

@@ -49,9 +49,9 @@ from autopilot_bridge.profile import (
 from autopilot_bridge.signing import TimestampStore, allow_radio_status, load_key
 from autopilot_bridge.telemetry import TelemetryTracker, VehicleState
 from autopilot_bridge.tlog import TlogWriter
-from planner.frames import LocalFrame
-from planner.plan import Plan
-from planner.spec import MissionSpec, VehicleSpec
+from planner.core.frames import LocalFrame
+from planner.core.plan import Plan
+from planner.core.spec import MissionSpec, VehicleSpec
 
 log = logging.getLogger(__name__)
 

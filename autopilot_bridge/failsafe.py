@@ -13,7 +13,7 @@ safe state.  Each bridge tick :class:`Failsafe` checks every active vehicle:
 
 A lost vehicle gets :meth:`AutopilotProfile.safe_loiter` (GUIDED_CHANGE_SPEED to an admissible
 loiter speed + DO_REPOSITION with an admissible radius; ArduPlane: a circle joined on a tangent
-just past its last known position, :func:`planner.loiter.tangent_loiter_centre`, resent
+just past its last known position, :func:`planner.core.loiter.tangent_loiter_centre`, resent
 unchanged on retries while no newer position arrives); until that is acknowledged it is retried
 every ``loiter_retry_s`` (a cut link may come back), and when positions arrive again before it
 got through (a radio fade ended) it is redrawn at once from where the aircraft is now, so the

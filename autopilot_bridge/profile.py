@@ -30,9 +30,9 @@ from typing import Any, ClassVar
 
 from autopilot_bridge.link import LinkError, MavLink
 from autopilot_bridge.telemetry import TelemetryTracker, VehicleState
-from planner.envelope import Envelope
-from planner.frames import LocalFrame
-from planner.loiter import LoiterPlan, safe_loiter_plan
+from planner.core.envelope import Envelope
+from planner.core.frames import LocalFrame
+from planner.core.loiter import LoiterPlan, safe_loiter_plan
 
 
 class PrepareError(RuntimeError):

@@ -34,8 +34,8 @@ from autopilot_bridge.telemetry import (
     mode_name,
 )
 from autopilot_bridge.tlog import TlogStats, read_tlog
-from planner.frames import LocalFrame
-from planner.plan import Plan, Track
+from planner.core.frames import LocalFrame
+from planner.core.plan import Plan, Track
 
 #: STATUSTEXT the bridge records at plan t = 0 (see :meth:`Bridge.mark`)
 PLAN_START = "skyform:plan_start"

@@ -6,7 +6,8 @@ returns a :class:`VehicleState`.  The same tracker rebuilds flown tracks from tl
 (:mod:`autopilot_bridge.replay`), so live and replayed telemetry are interpreted identically.
 
 Units and conventions: SI, heading clockwise from true north, turn rate positive right, local
-north/east/up through :class:`planner.frames.LocalFrame`.  ArduPlane reports VFR_HUD airspeed as
+north/east/up through :class:`planner.core.frames.LocalFrame`.  ArduPlane reports VFR_HUD airspeed
+as
 equivalent airspeed; with ``airspeed_is_eas`` the tracker converts it to true airspeed with the
 ISA density at the reported altitude (the planner's airspeeds are true).
 """
@@ -17,8 +18,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from planner.atmosphere import eas_to_tas
-from planner.frames import LocalFrame, wrap_2pi
+from planner.core.atmosphere import eas_to_tas
+from planner.core.frames import LocalFrame, wrap_2pi
 
 #: ISA troposphere: density ratio sigma(h) = (1 - h / 44330.8 m) ** 4.2559
 

@@ -35,8 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from autopilot_bridge.bridge import Bridge, BridgeConfig
 from autopilot_bridge.failsafe import FailsafeConfig
 from autopilot_bridge.profile import ProfileConfig, Setpoint
-from planner.airframes import airframe
-from planner.spec import InitialState, VehicleSpec
+from planner.core.airframes import airframe
+from planner.core.spec import InitialState, VehicleSpec
 
 ORIGIN = {"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 500.0}
 SAT = 82  # SET_ATTITUDE_TARGET

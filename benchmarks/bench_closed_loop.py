@@ -29,8 +29,8 @@ from pathlib import Path
 
 from mission.flight import FlightOptions, fly_sim
 from mission.schema import load_mission, parse_mission_text, to_spec
-from planner.generate import plan_mission
-from planner.spec import MissionSpec
+from planner.core.spec import MissionSpec
+from planner.engine.registry import plan_mission
 from sim.fleet import Fleet
 
 ROOT = Path(__file__).resolve().parents[1]

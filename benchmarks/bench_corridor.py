@@ -30,9 +30,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mission.schema import load_mission
-from planner.corridor import CorridorProblem, lane_corridor_spec, setup_from_spec
-from planner.generate import build_problem, measure_steps, plan_problem
-from planner.plan import inadmissible_samples
+from planner.core.plan import inadmissible_samples
+from planner.engine.registry import build_problem, measure_steps, plan_problem
+from planner.problems.constraint_corridor.problem import (
+    CorridorProblem,
+    lane_corridor_spec,
+    setup_from_spec,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ("corridor_c172p_4.yaml", "mixed_fleet_3.yaml")

@@ -30,10 +30,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mission.schema import load_mission
-from planner.airframes import airframe
-from planner.envelope import admissibility
-from planner.generate import plan_mission
-from planner.leader_follower import (
+from planner.core.airframes import airframe
+from planner.core.envelope import admissibility
+from planner.core.plan import Track
+from planner.engine.registry import plan_mission
+from planner.problems.leader_follower.problem import (
     FlightState,
     LeaderFollowerController,
     VirtualLeader,
@@ -43,7 +44,6 @@ from planner.leader_follower import (
     run_closed_loop,
     visibility_from_geometry,
 )
-from planner.plan import Track
 from planner.tracking import Measured, Tracker
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,7 +7,7 @@
 (c) the nonlinear-programming receding-horizon baseline (:mod:`nlp_baseline`, CasADi + IPOPT,
     multiple shooting, horizon 20, warm started) on the same mission with the same limits: CPU
     per step (median, p95) and constraint violations of each planner
-    (:func:`planner.envelope.admissibility`), and the ratio.
+    (:func:`planner.core.envelope.admissibility`), and the ratio.
 
 CPU is ``time.process_time`` of this process. Never a test: run on demand,
 ``python benchmarks/bench_planner.py`` (a few minutes) or ``--quick`` (seconds; the smoke test).
@@ -32,11 +32,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import nlp_baseline
 
-from planner.airframes import airframe
-from planner.envelope import admissibility
-from planner.plan import Plan
-from planner.problem import InProcessTransport, run, run_centralised
-from planner.spec import InitialState, MissionSpec, VehicleSpec
+from planner.core.airframes import airframe
+from planner.core.envelope import admissibility
+from planner.core.plan import Plan
+from planner.core.spec import InitialState, MissionSpec, VehicleSpec
+from planner.engine.problem import InProcessTransport, run, run_centralised
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,12 +53,12 @@ GOAL_RTF = 10_000.0
 
 def _plan_spec(spec: MissionSpec, distributed: bool = True) -> Plan:
     """Plan any mission type: the generate registry, else the radar-deception entry point."""
-    from planner import generate
+    from planner.engine import registry as generate
 
     if spec.task.get("type") in generate.BUILDERS:
         return generate.plan_mission(spec, distributed=distributed)
     if spec.task.get("type") == "radar_deception":
-        from planner.radar_deception import plan_radar_deception
+        from planner.problems.radar_deception.problem import plan_radar_deception
 
         return plan_radar_deception(spec, distributed=distributed)
     raise KeyError(f"no planner for mission type {spec.task.get('type')!r}")
@@ -66,8 +66,8 @@ def _plan_spec(spec: MissionSpec, distributed: bool = True) -> Plan:
 
 def _violations(plan: Plan) -> tuple[int, int]:
     """(inadmissible samples, samples) over every vehicle and the phantom."""
-    from planner.envelope import Envelope
-    from planner.plan import Track
+    from planner.core.envelope import Envelope
+    from planner.core.plan import Track
 
     items = [(v.envelope, v.track) for v in plan.vehicles]
     ph = plan.extras.get("phantom")
@@ -197,7 +197,7 @@ def grid_mission(n: int, dt_s: float = 0.1, spacing_m: float = 50.0) -> MissionS
 
 def bench_scaling(ns: list[int], steps: int) -> str:
     """Table (b): CPU per planning step of the rigid formation versus N, both engines."""
-    from planner.generate import build_problem
+    from planner.engine.registry import build_problem
 
     rows = [
         (
@@ -259,7 +259,7 @@ def bench_scaling(ns: list[int], steps: int) -> str:
 
 def formation_from_spec(spec: MissionSpec) -> nlp_baseline.FormationMission:
     """The NLP's view of a rigid-formation mission (same envelopes, slots, path, timing)."""
-    from planner.rigid_formation import _slots_array, fit_start
+    from planner.problems.rigid_formation.problem import _slots_array, fit_start
 
     ids = [v.id for v in spec.vehicles]
     slots = _slots_array(ids, spec.task["offsets"])
@@ -292,7 +292,7 @@ def _stamp_steps(prob: Any) -> list[float]:
 
 def bench_nlp(spec: MissionSpec, label: str, nlp_steps: int | None, horizon: int) -> str:
     """Table (c): skyform's planner and the NLP baseline on one rigid-formation mission."""
-    from planner.generate import build_problem
+    from planner.engine.registry import build_problem
 
     if nlp_baseline.ca is None:
         return "(c) skipped: casadi is not installed (pip install -e '.[bench]')"

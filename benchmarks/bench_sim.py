@@ -21,9 +21,9 @@ import os
 import socket
 import time
 
-from planner.airframes import AIRFRAMES
-from planner.frames import LocalFrame
-from planner.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.core.airframes import AIRFRAMES
+from planner.core.frames import LocalFrame
+from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
 from sim.fleet import Fleet, run_sitl
 from sim.vehicle import JsbsimVehicle
 

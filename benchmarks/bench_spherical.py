@@ -22,9 +22,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mission.schema import load_mission
-from planner.envelope import admissibility, admissibility_3d
-from planner.problem import run
-from planner.spherical_formation import (
+from planner.core.envelope import admissibility, admissibility_3d
+from planner.engine.problem import run
+from planner.problems.spherical_formation.problem import (
     SphereAgent,
     SphericalFormationProblem,
     build_spherical_formation,

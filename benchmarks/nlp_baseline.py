@@ -18,7 +18,7 @@ planner's cost can be measured against it on the same mission and the same limit
   solution shifted by one step (primal and dual), the first control applied.
 
 CPU time is measured per solve with ``time.process_time``. Samples of every member are returned
-so the caller checks them with :func:`planner.envelope.admissibility` (IPOPT only satisfies
+so the caller checks them with :func:`planner.core.envelope.admissibility` (IPOPT only satisfies
 inequality constraints to its tolerance, so small violations are expected and reported).
 
 Run alone: ``python benchmarks/nlp_baseline.py [--n 4] [--steps 120]`` (c172p envelopes, square
@@ -40,7 +40,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planner.envelope import Envelope, admissibility
+from planner.core.envelope import Envelope, admissibility
 
 # One thread for IPOPT's linear algebra: the planner runs on one core too, and extra BLAS
 # threads only burn CPU on these small problems (measured: ~2x the CPU per solve at N = 16).
@@ -108,7 +108,7 @@ class NlpResult:
         )
 
     def violations(self, envelopes: list[Envelope], tol: float = 1e-9) -> tuple[int, int]:
-        """(inadmissible samples, total samples) over all members, by planner.envelope."""
+        """(inadmissible samples, total samples) over all members, by planner.core.envelope."""
         bad = 0
         total = 0
         for i, env in enumerate(envelopes):
@@ -380,7 +380,7 @@ class NlpFormationPlanner:
 
 def default_mission(n: int = 4, dt_s: float = 0.5, spacing_m: float = 50.0) -> FormationMission:
     """c172p members on a square grid (``spacing_m``), one 90 degree turn, 40 m/s cruise."""
-    from planner.airframes import airframe
+    from planner.core.airframes import airframe
 
     env = airframe("c172p").envelope
     side = math.ceil(math.sqrt(n))

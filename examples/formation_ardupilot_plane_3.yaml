@@ -9,7 +9,7 @@
 # The envelope's r_min (130 m) is wide for a 2 kg aircraft: the plane slips in turns (at 45 deg
 # of bank it turns like a coordinated 36 deg), so its measured tightest turn at v_max is 125 m.
 # The climb: the leg to the first waypoint flies to up_m 120 (+40 m), the whole formation
-# together (planner/vertical.py: 70 % of the team's vertical limits, ~1.25 m/s).
+# together (planner/core/vertical.py: 70 % of the team's vertical limits, ~1.25 m/s).
 # The links are udpin, like ArduPilot SITL's --serial0 udpclient: the bridge listens, the
 # vehicle (ours, or a real arduplane started with --serial0 udpclient:127.0.0.1:PORT) sends.
 name: formation_ardupilot_plane_3

@@ -3,9 +3,9 @@
 # 22 m/s, north then a 90 degree right turn.
 #
 # The team's speed band is the intersection of the members' straight-flight bands
-# (planner/fleet.py): J3Cub [20, 30] m/s and skywalker_x8 [12, 24] m/s give [20, 24] m/s. In the
+# (planner/core/fleet.py): J3Cub [20, 30] m/s and skywalker_x8 [12, 24] m/s give [20, 24] m/s. In the
 # turn the outer X8 flies faster (V + 40 m * U) and the inner one slower, so the formation's turn
-# rate is limited by the outer X8's v_max of 24 m/s (planner/virtual_structure.py,
+# rate is limited by the outer X8's v_max of 24 m/s (planner/core/virtual_structure.py,
 # formation_turn_rate_limit), not by either airframe's own turn rate.
 #
 # Why no Cessna 172P: the c172p must fly at >= 1.2 * 24.0 = 28.8 m/s (stall margin) while the

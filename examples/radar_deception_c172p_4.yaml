@@ -1,5 +1,5 @@
 # Radar deception flown by four Cessna 172P (JSBSim c172p; default envelope from
-# planner.airframes: 30-55 m/s, r_min 250 m, bank 35 deg, 0.5 m/s^2, 0.03 rad/s^2, climb 3 m/s).
+# planner.core.airframes: 30-55 m/s, r_min 250 m, bank 35 deg, 0.5 m/s^2, 0.03 rad/s^2, climb 3 m/s).
 #
 # Phantom: a virtual aircraft at 3000 m, 160 +/- 10 m/s, r_min 1200 m (bank 70 deg lets the
 # radius bind: 68 deg needed at 170 m/s), stall 70 m/s, 2 m/s^2, 0.02 rad/s^2.  The UAVs fly at

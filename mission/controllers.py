@@ -3,9 +3,11 @@
 Most missions are flown by one :class:`planner.tracking.Tracker` per vehicle along its planned
 track.  A ``leader_follower`` mission is flown by its control graph instead
 (:class:`LeaderFollowerFlight`): every tick the measured states of all vehicles go through
-:meth:`planner.leader_follower.LeaderFollowerController.update_graph` (reassignment when the
+:meth:`planner.problems.leader_follower.problem.LeaderFollowerController.update_graph`
+(reassignment when the
 set of lost vehicles changed or a used edge is no longer visible) and
-:meth:`~planner.leader_follower.LeaderFollowerController.step` (separation-bearing /
+:meth:`~planner.problems.leader_follower.problem.LeaderFollowerController.step` (separation-bearing
+/
 separation-separation laws projected into each envelope), so a follower reacts to where its
 leaders really are, and a lost leader is replaced in flight.
 
@@ -21,8 +23,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from planner.plan import Plan
-from planner.spec import MissionSpec
+from planner.core.plan import Plan
+from planner.core.spec import MissionSpec
 from planner.tracking import Setpoint as TrackSetpoint
 
 
@@ -57,7 +59,7 @@ class LeaderFollowerFlight:
     """
 
     def __init__(self, spec: MissionSpec, plan: Plan) -> None:
-        from planner.leader_follower import controller_from_plan
+        from planner.problems.leader_follower.problem import controller_from_plan
 
         self.ids = [v.id for v in spec.vehicles]
         self.index = {vid: k for k, vid in enumerate(self.ids)}
@@ -67,7 +69,7 @@ class LeaderFollowerFlight:
 
     def _states(self, states: Mapping[str, Any], t_s: float) -> list[Any] | None:
         """Controller states (plan time ``t_s``) of every vehicle; None while one is unknown."""
-        from planner.leader_follower import FlightState
+        from planner.problems.leader_follower.problem import FlightState
 
         out = []
         for vid in self.ids:
@@ -87,7 +89,7 @@ class LeaderFollowerFlight:
     def begin(self, holds: Mapping[str, TrackSetpoint], period_s: float) -> None:
         """Seed the rate limits with the hold commands sent before guidance (one period before
         the first step), so the first commands are rate-limited against what was really sent."""
-        from planner.leader_follower import FlightState
+        from planner.problems.leader_follower.problem import FlightState
 
         for vid, h in holds.items():
             k = self.index[vid]

@@ -30,7 +30,7 @@ never looks like a lost link.
    expected ones: they are listed with the link cuts.
 3. While stepping, every vehicle's :class:`sim.vehicle.FlownState` is sampled at ``sample_hz``
    (the simulator's own truth: what the flown-compliance verifier judges), and every setpoint
-   sent is logged (what :func:`planner.envelope.admissibility` judges).
+   sent is logged (what :func:`planner.core.envelope.admissibility` judges).
 
 The result (:class:`FlightRecord`) goes to :mod:`mission.report`.
 """
@@ -50,8 +50,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.plan import Plan, Track
-from planner.spec import MissionSpec
+from planner.core.plan import Plan, Track
+from planner.core.spec import MissionSpec
 from planner.tracking import AUTOPILOT_GAINS, Measured, Tracker, TrackingGains
 from planner.tracking import Setpoint as TrackSetpoint
 from sim.relay import LinkImpairment, RelayStats, UdpRelay

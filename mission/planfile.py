@@ -4,7 +4,7 @@ Layout: ``docs/plan-format.md``. Writing refuses non-finite numbers (JSON has no
 through :mod:`mission.atomic`, so a reader never sees a half-written plan. Reading checks every
 required field, equal-length finite arrays and strictly increasing ``t_s``, and reports each
 problem as ``FILE:LINE: vehicles.0.airspeed_mps: message``; blocks a problem adds (``phantom``,
-``radars``, ``offsets``, ...) are kept in :attr:`planner.plan.Plan.extras`.
+``radars``, ``offsets``, ...) are kept in :attr:`planner.core.plan.Plan.extras`.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from typing import Any
 from mission.atomic import write_text
 from mission.errors import InputError, Problem
 from mission.loader import decode_utf8, field_path, line_of, read_bytes_checked
-from planner.envelope import Envelope
-from planner.plan import SCHEMA, TRACK_ARRAYS, Plan, Track, VehiclePlan
+from planner.core.envelope import Envelope
+from planner.core.plan import SCHEMA, TRACK_ARRAYS, Plan, Track, VehiclePlan
 
 #: Largest plan file read or written, bytes (32 MiB: ~30 s to validate; a 4-vehicle plan of
 #: 10 minutes at 10 Hz is ~3 MB).  ``skyform validate`` bounds a mission's vehicles x planning

@@ -24,8 +24,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from mission.atomic import write_bytes
-from planner.envelope import Envelope
-from planner.plan import Plan, Track
+from planner.core.envelope import Envelope
+from planner.core.plan import Plan, Track
 
 #: Largest number of airspeed/turn-rate rows drawn (the tracks panel always shows everyone).
 MAX_SERIES = 8

@@ -5,7 +5,7 @@ Built from a :class:`mission.flight.FlightRecord`:
 * flown compliance: :func:`sim.compliance.verify_flight` on each vehicle's simulator states
   (:class:`sim.vehicle.FlownState` sampled during the run), with the airframe's limits
   (:func:`sim.compliance.limits_for`, the plan's envelope when the mission overrides it);
-* setpoint admissibility: :func:`planner.envelope.admissibility` on the stream of airspeed and
+* setpoint admissibility: :func:`planner.core.envelope.admissibility` on the stream of airspeed and
   turn-rate setpoints actually sent to each vehicle (the profile's hold before guidance
   included);
 * formation error: flown minus planned pairwise distance, RMS over pairs, per time and overall
@@ -34,8 +34,8 @@ from matplotlib.figure import Figure
 from mission.atomic import write_bytes, write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION
 from mission.flight import FlightRecord
-from planner.envelope import Envelope, admissibility
-from planner.plan import Plan, Track
+from planner.core.envelope import Envelope, admissibility
+from planner.core.plan import Plan, Track
 
 SCHEMA = "skyform.sim-report/1"
 #: issue 5's formation goal: pairwise-distance RMS error at most this, m (at 50 m spacing)

@@ -1,4 +1,4 @@
-"""The mission file schema (YAML) and its conversion to :class:`planner.spec.MissionSpec`.
+"""The mission file schema (YAML) and its conversion to :class:`planner.core.spec.MissionSpec`.
 
 Layout and every constraint are documented in ``docs/mission-format.md``. Validation runs in
 two phases, and every problem of both phases is reported at once:
@@ -9,7 +9,7 @@ two phases, and every problem of both phases is reported at once:
 
 Each problem becomes one ``FILE:LINE: path.to.field: message`` line (:mod:`mission.errors`).
 Units at this boundary carry their names (``heading_deg``, ``bank_max_deg``); the
-:class:`~planner.spec.MissionSpec` produced is SI (rad).
+:class:`~planner.core.spec.MissionSpec` produced is SI (rad).
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from autopilot_bridge.connection import parse_connection
 from mission.errors import InputError, Problem
 from mission.loader import NodePath, YamlDocument, field_path, line_of, load_yaml, parse_yaml
-from planner.airframes import AIRFRAMES, Airframe
-from planner.envelope import Envelope
-from planner.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.core.airframes import AIRFRAMES, Airframe
+from planner.core.envelope import Envelope
+from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
 
 #: The airframe name that means "the envelope block gives every limit".
 CUSTOM = "custom"
@@ -67,7 +67,7 @@ def resolve_airframe(name: str) -> Airframe:
 def _derived_airframes() -> dict[str, Airframe]:
     """Airframes from the envelope cache of ``skyform envelope`` (sim/data/envelopes.json).
 
-    The curated table (planner.airframes) wins for names in both; an unreadable cache counts as
+    The curated table (planner.core.airframes) wins for names in both; an unreadable cache counts as
     empty here (``skyform envelope --cached`` reports what is wrong with it).
     """
     from sim.envelope_derive import load_cache
@@ -408,7 +408,8 @@ class Communication(_Model):
 
 
 class SphereGains(_Model):
-    """Formation and guidance gains (1/s); defaults in planner.spherical_formation.Gains."""
+    """Formation and guidance gains (1/s); defaults in
+    planner.problems.spherical_formation.problem.Gains."""
 
     k: Positive | None = None
     k_theta: Positive | None = None
@@ -858,7 +859,7 @@ def _check_offsets(loc: tuple[Any, ...], offsets: dict[str, Slot], ids: list[str
     for j, (ka, a) in enumerate(slots):
         for kb, b in slots[j + 1 :]:
             # the documented minimum (docs/mission-format.md); the planner enforces the real
-            # separation during shape changes (planner.reconfiguration)
+            # separation during shape changes (planner.problems.reconfiguration.problem)
             d = math.hypot(a.forward_m - b.forward_m, a.right_m - b.right_m)
             if d < MIN_SLOT_SPACING_M:
                 found.append(
@@ -1093,7 +1094,7 @@ def _check_spherical(m: SphericalFormation, ids: list[str] | None) -> Found:
         else:
             good.append((index[a], index[b]))
         seen.add((a, b))
-    from planner.spherical_formation import spanning_tree_problems
+    from planner.problems.spherical_formation.problem import spanning_tree_problems
 
     cut = spanning_tree_problems(len(ids), good)
     if cut and not missing:
@@ -1218,7 +1219,7 @@ FORMATION_TYPES = ("rigid_formation", "reconfiguration", "constraint_corridor", 
 
 def _check_fleet(vehicles: list[Vehicle | None], m: Any) -> Found:
     """A formation's members must share a straight-flight speed band (heterogeneous fleets)."""
-    from planner.fleet import no_common_speed
+    from planner.core.fleet import no_common_speed
 
     if getattr(m, "type", None) not in FORMATION_TYPES or not vehicles or None in vehicles:
         return []
@@ -1232,7 +1233,7 @@ def _check_fleet(vehicles: list[Vehicle | None], m: Any) -> Found:
 
 
 #: Mission types whose planners use the time-varying wind and the altitude shear
-#: (:class:`planner.wind.WindField`); the others plan with the steady part only.
+#: (:class:`planner.core.wind.WindField`); the others plan with the steady part only.
 VARYING_WIND_TYPES = ("spherical_formation", "circular_formation")
 
 
@@ -1348,7 +1349,7 @@ def parse_mission_text(text: str, path: str = "<text>") -> MissionFile:
 
 
 def to_spec(model: MissionFile, source: str = "") -> MissionSpec:
-    """Convert a validated model to the planner's SI :class:`~planner.spec.MissionSpec`.
+    """Convert a validated model to the planner's SI :class:`~planner.core.spec.MissionSpec`.
 
     Degrees become radians; ``signing_key_file`` becomes an absolute path resolved relative to
     the folder of ``source`` (the current directory when ``source`` is empty).
@@ -1404,7 +1405,7 @@ def task_dict(m: RigidFormation | Reconfiguration | RadarDeception) -> dict[str,
     """The mission block as a plain SI dict (``MissionSpec.task``).
 
     Degrees become radians with the suffix changed (``heading_deg`` -> ``heading_rad``); the
-    phantom's envelope becomes a :class:`~planner.envelope.Envelope`.
+    phantom's envelope becomes a :class:`~planner.core.envelope.Envelope`.
     """
     d = m.model_dump()
     if isinstance(m, LeaderFollower) and d.get("sensing"):

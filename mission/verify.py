@@ -1,6 +1,7 @@
 """Independent re-check of a plan: every sample against its envelope, and the plan's own kinematics.
 
-This is deliberately a second code path, not a call into :func:`planner.envelope.admissibility`:
+This is deliberately a second code path, not a call into
+:func:`planner.core.envelope.admissibility`:
 each constraint is written out on its own, from the physics, in the form a reviewer would check
 by hand (bank angle of a coordinated level turn, turn radius in metres, load factor
 ``n = 1/cos(bank)``), so that a bug in either implementation shows up as a disagreement
@@ -71,8 +72,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mission.errors import InputError, Problem
-from planner.envelope import Envelope
-from planner.plan import TRACK_ARRAYS, Plan, Track
+from planner.core.envelope import Envelope
+from planner.core.plan import TRACK_ARRAYS, Plan, Track
 
 FloatArray = NDArray[np.float64]
 #: Wind (north, east), m/s: constants, or per-sample arrays for a time/altitude-varying field.
@@ -940,11 +941,11 @@ def _wind(source: str, extras: dict[str, Any]) -> tuple[float, float]:
 def _track_wind(source: str, extras: dict[str, Any], track: Track) -> WindNE:
     """The wind along ``track``: the steady ``wind`` block, or, when the block also gives a
     ``variation`` (sinusoidal gusts) or ``gradient`` (altitude shear) as in the mission's wind
-    (:class:`planner.wind.WindField`), the field at each sample's altitude and time."""
+    (:class:`planner.core.wind.WindField`), the field at each sample's altitude and time."""
     w = extras.get("wind")
     if not isinstance(w, dict) or not (w.get("variation") or w.get("gradient")):
         return _wind(source, extras)
-    from planner.wind import WindField
+    from planner.core.wind import WindField
 
     n, e = _wind(source, extras)
     try:

@@ -16,7 +16,7 @@ feasible" holds for the corrected command too:
 3. if the clipped turn rate still needs more speed than commanded (stall with load factor),
    the turn rate is reduced further, never the stall floor.
 
-Because of the projection, :func:`planner.envelope.admissibility` on the stream of commands
+Because of the projection, :func:`planner.core.envelope.admissibility` on the stream of commands
 finds no violation (a test checks this over random errors).
 """
 
@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.envelope import Envelope
-from planner.frames import wrap_pi
-from planner.plan import Track
+from planner.core.envelope import Envelope
+from planner.core.frames import wrap_pi
+from planner.core.plan import Track
 
 
 @dataclass(frozen=True)
@@ -251,7 +251,8 @@ def project_setpoint(
 
     ``last`` is the previous command (None for the first): its rate limits hold between the two
     (the steps of the module docstring). Shared by :class:`Tracker` and the leader-follower
-    laws (:mod:`planner.leader_follower`), so every closed-loop command goes through one
+    laws (:mod:`planner.problems.leader_follower.problem`), so every closed-loop command goes
+    through one
     projection.
     """
     # Keep a sliver inside the limits so float rounding never crosses them.

@@ -502,7 +502,7 @@ def herd_into_formation(
     Raises:
         RuntimeError: not in formation within ``timeout_s``.
     """
-    from planner.frames import LocalFrame
+    from planner.core.frames import LocalFrame
 
     def speed(v: ArduPlaneSitl, eas: float) -> None:
         v.control.mav.command_int_send(

@@ -49,8 +49,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.envelope import Envelope
-from planner.frames import LocalFrame
+from planner.core.envelope import Envelope
+from planner.core.frames import LocalFrame
 
 FloatArray = NDArray[np.float64]
 G_MPS2 = 9.80665
@@ -528,7 +528,7 @@ def limits_for(airframe: str, **kw: float) -> ComplianceLimits:
     Raises:
         KeyError: unknown airframe.
     """
-    from planner.airframes import AIRFRAMES
+    from planner.core.airframes import AIRFRAMES
     from sim import envelope_derive as ed
 
     cache = ed.load_cache()

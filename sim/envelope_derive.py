@@ -24,7 +24,7 @@ skipped);
 ``r_min`` = 1.1 x the tightest radius the resulting envelope admits (minimum over airspeed of
 ``V / omega_max(V)`` under the bank and stall limits), rounded up to 5 m. Limits the model
 cannot tell (``v_max``, acceleration, turn acceleration, climb rate) come from
-:data:`planner.airframes.AIRFRAMES` when the airframe is there, else conservative fractions.
+:data:`planner.core.airframes.AIRFRAMES` when the airframe is there, else conservative fractions.
 
 Cache: :data:`CACHE_PATH` (``sim/data/envelopes.json``), format ``skyform.envelopes/1``::
 
@@ -34,7 +34,8 @@ Cache: :data:`CACHE_PATH` (``sim/data/envelopes.json``), format ``skyform.envelo
 Each entry holds the measured numbers (``mass_kg``, ``wing_area_m2``, ``cl_max``,
 ``alpha_clmax_deg``, ``v_stall_mps``, ``stall_flag_property``, ``turns``: a list of
 ``{airspeed_mps, bank_held_deg, turn_rate_dps, radius_m, alt_dev_m, speed_dev_mps}``) and the
-recommended ``envelope`` (the :meth:`planner.envelope.Envelope.to_dict` keys) with ``cruise_mps``
+recommended ``envelope`` (the :meth:`planner.core.envelope.Envelope.to_dict` keys) with
+``cruise_mps``
 and ``source``. Non-finite numbers (an unheld turn's radius) are written as the strings
 ``"inf"``/``"nan"`` so the file stays standard JSON. Written atomically (temporary file +
 rename). Regenerate with
@@ -54,8 +55,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.airframes import AIRFRAMES
-from planner.envelope import G0_MPS2, Envelope
+from planner.core.airframes import AIRFRAMES
+from planner.core.envelope import G0_MPS2, Envelope
 from sim.atomic import write_text
 
 FT_M = 0.3048
@@ -343,8 +344,8 @@ def fly_turn(
     ``alt_dev_m``, ``speed_dev_mps``, ``bank_dev_rad`` (worst over the window), ``alpha_max_rad``,
     ``stalled`` (the stall flag set at any time).
     """
-    from planner.frames import LocalFrame
-    from planner.spec import InitialState
+    from planner.core.frames import LocalFrame
+    from planner.core.spec import InitialState
     from sim.vehicle import JsbsimVehicle
 
     origin = LocalFrame(47.0, 8.0, altitude_m)
@@ -615,7 +616,7 @@ def write_cache(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m sim.envelope_derive [NAME ...]``: derive and cache (default: every model of
-    planner.airframes that JSBSim has, plus the project's own models)."""
+    planner.core.airframes that JSBSim has, plus the project's own models)."""
     names = list(argv if argv is not None else sys.argv[1:])
     if not names:
         names = [n for n in AIRFRAMES if _has_model(n)]

@@ -32,8 +32,8 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from planner.frames import LocalFrame
-from planner.spec import MissionSpec, VehicleSpec, WindSpec
+from planner.core.frames import LocalFrame
+from planner.core.spec import MissionSpec, VehicleSpec, WindSpec
 from sim.endpoint import MavlinkEndpoint, read_signing_key
 from sim.personality import PERSONALITIES, Personality
 from sim.vehicle import JsbsimVehicle

@@ -10,7 +10,7 @@ It writes the figures to :data:`DEFAULT_OUT` (``sim/data/arduplane_plane.json``)
 (temporary file beside it, then rename).  Airspeeds are as the autopilot reports them: VFR_HUD
 airspeed is the airspeed sensor's reading, an equivalent airspeed (EAS); where a true airspeed is
 given it is ISA ``EAS * sqrt(rho0 / rho(h))`` at the measured altitude
-(:func:`planner.atmosphere.eas_to_tas`, the conversion the bridge itself uses).
+(:func:`planner.core.atmosphere.eas_to_tas`, the conversion the bridge itself uses).
 
 Programme and methods
 ---------------------
@@ -95,8 +95,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.atmosphere import eas_to_tas
-from planner.frames import LocalFrame
+from planner.core.atmosphere import eas_to_tas
+from planner.core.frames import LocalFrame
 from sim.arduplane import MAV, ArduPlaneSitl, Home, find_arduplane, takeoff_to_guided
 from sim.atomic import write_text
 
@@ -638,7 +638,7 @@ _ELEVATOR_TRAVEL = 0.8
 def _jsbsim_vehicle(alt_amsl_m: float, tas_mps: float) -> Any:
     from dataclasses import replace
 
-    from planner.spec import InitialState
+    from planner.core.spec import InitialState
     from sim.fleet import model_root
     from sim.vehicle import MODEL_GAINS, Gains, JsbsimVehicle
 

@@ -39,8 +39,8 @@ from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from planner.atmosphere import eas_to_tas, tas_to_eas
-from planner.envelope import Envelope
+from planner.core.atmosphere import eas_to_tas, tas_to_eas
+from planner.core.envelope import Envelope
 from sim.arduplane_params import load_table
 from sim.vehicle import FlownState, JsbsimVehicle
 

@@ -19,7 +19,7 @@ integration rate); property nodes are cached because ``fdm[name]`` lookups domin
 Wind: the mission's steady wind (towards north/east) from t = 0 (the aircraft starts with its
 trimmed air-relative velocity, the wind added to its ground velocity, so there is no start-up
 transient); a wind that varies with altitude and time (``WindSpec.variation`` / ``gradient``)
-is flown as :class:`planner.wind.WindField`, evaluated at every control step; plus optional
+is flown as :class:`planner.core.wind.WindField`, evaluated at every control step; plus optional
 turbulence. Turbulence is our own deterministic Dryden-like model:
 per axis a first-order Gauss-Markov process (the Dryden spectrum's first-order approximation)
 with correlation length ``length_m`` and standard deviation ``sigma_mps``, advanced with the
@@ -38,8 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.frames import FT_M, LocalFrame
-from planner.spec import InitialState, WindSpec
+from planner.core.frames import FT_M, LocalFrame
+from planner.core.spec import InitialState, WindSpec
 
 #: JSBSim's gravity is ~9.82 m/s^2 near the ground; use the model's own value for bank commands.
 _G_FALLBACK = 9.80665
@@ -150,7 +150,7 @@ MODEL_GAINS: dict[str, Gains] = {
 class _FastLocal:
     """Geodetic -> local north/east/up about a LocalFrame origin (WGS-84, exact).
 
-    The same ECEF -> ENU rotation as :meth:`planner.frames.LocalFrame.to_local` (pymap3d), in
+    The same ECEF -> ENU rotation as :meth:`planner.core.frames.LocalFrame.to_local` (pymap3d), in
     scalar ``math`` (about 10x faster): ``state()`` runs at telemetry rate for every vehicle.
     """
 
@@ -276,11 +276,11 @@ class JsbsimVehicle:
         # added to the ground velocity (JSBSim's trim zeroes the wind).
         self._wind_n = wind.north_mps if wind else 0.0
         self._wind_e = wind.east_mps if wind else 0.0
-        # a mission wind that varies with altitude and time (planner.wind.WindField): flown as
+        # a mission wind that varies with altitude and time (planner.core.wind.WindField): flown as
         # the same field the planner uses, evaluated at every control step
         self._field = None
         if wind is not None and not getattr(wind, "steady", True):
-            from planner.wind import WindField
+            from planner.core.wind import WindField
 
             self._field = WindField.from_spec(wind)
             self._wind_n, self._wind_e = self._field.at(initial.up_m, 0.0)

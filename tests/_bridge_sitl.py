@@ -16,8 +16,8 @@ import numpy as np
 from autopilot_bridge.bridge import Bridge, BridgeConfig
 from autopilot_bridge.failsafe import FailsafeConfig
 from autopilot_bridge.profile import ProfileConfig, Setpoint
-from planner.airframes import airframe
-from planner.spec import InitialState, MissionSpec, VehicleSpec
+from planner.core.airframes import airframe
+from planner.core.spec import InitialState, MissionSpec, VehicleSpec
 from sim.fleet import Fleet
 
 SPEEDUP = 4.0

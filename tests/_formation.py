@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 from hypothesis import strategies as st
 
-from planner.envelope import G0_MPS2, Envelope
-from planner.plan import Plan
-from planner.plan import inadmissible_samples as violations  # noqa: F401 (the tests import it)
-from planner.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.core.envelope import G0_MPS2, Envelope
+from planner.core.plan import Plan
+from planner.core.plan import inadmissible_samples as violations  # noqa: F401 (the tests import it)
+from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
 
 
 def make_spec(

@@ -486,7 +486,7 @@ class BridgeTarget:
     def __init__(self, kind: str = "udpout") -> None:
         from autopilot_bridge.link import Hub, MavLink
         from autopilot_bridge.telemetry import TelemetryTracker
-        from planner.frames import LocalFrame
+        from planner.core.frames import LocalFrame
 
         self.vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.vehicle.bind(("127.0.0.1", 0))

@@ -33,7 +33,7 @@ from typing import Any
 
 import yaml
 
-from planner.frames import LocalFrame
+from planner.core.frames import LocalFrame
 from sim.arduplane import (
     ArduPlaneSitl,
     Home,

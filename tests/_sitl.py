@@ -13,8 +13,8 @@ os.environ.setdefault("MAVLINK20", "1")  # mavutil speaks MAVLink 1 unless told 
 from pymavlink import mavutil
 from pymavlink.quaternion import QuaternionBase
 
-from planner.airframes import AIRFRAMES
-from planner.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.core.airframes import AIRFRAMES
+from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
 from sim.fleet import Fleet
 
 mavutil.set_dialect("ardupilotmega")  # re-read MAVLINK20 if mavutil was imported before

@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 
-from planner.airframes import airframe
-from planner.envelope import Envelope
-from planner.plan import Plan, Track, VehiclePlan
+from planner.core.airframes import airframe
+from planner.core.envelope import Envelope
+from planner.core.plan import Plan, Track, VehiclePlan
 
 
 def integrate(

@@ -2,7 +2,7 @@
 
 Three things must agree: the measurements of the real autopilot (sim/data/arduplane_plane.json,
 written by ``python -m sim.measure_arduplane``), the curated envelope derived from them
-(planner.airframes), and our JSBSim model of the same physics (sim/aircraft/ardupilot_plane).
+(planner.core.airframes), and our JSBSim model of the same physics (sim/aircraft/ardupilot_plane).
 Nothing here runs ArduPilot: the measurement is a script; these tests keep the three from
 drifting apart and check that a mission naming the airframe validates, plans and trims.
 """
@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 
 from mission.schema import load_mission
-from planner.airframes import AIRFRAMES
-from planner.atmosphere import eas_to_tas, tas_to_eas
-from planner.frames import LocalFrame
-from planner.generate import plan_mission
-from planner.spec import InitialState
+from planner.core.airframes import AIRFRAMES
+from planner.core.atmosphere import eas_to_tas, tas_to_eas
+from planner.core.frames import LocalFrame
+from planner.core.spec import InitialState
+from planner.engine.registry import plan_mission
 from sim import measure_arduplane as ma
 from sim.envelope_derive import alpha_sweep
 from sim.fleet import model_root

@@ -168,7 +168,8 @@ def test_envelope_parameters_are_checked():
         rf.close()
     assert len(problems) == 2, problems
     # the SITL's AIRSPEED_MIN is the EAS of the c172p's 30 m/s TAS at 800 m, rounded down (28)
-    assert "v_min 29 m/s (27.9 m/s EAS at 800 m) is below the autopilot's AIRSPEED_MIN 28 m/s" in (
-        problems[0]
+    assert (
+        "v_min 29 m/s (27.9 m/s EAS at 800 m) is below the autopilot's AIRSPEED_MIN 28 m/s"
+        in (problems[0])
     )
     assert "bank_max 50 deg exceeds the autopilot's roll limit 35 deg" in problems[1]

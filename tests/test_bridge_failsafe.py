@@ -13,8 +13,8 @@ from autopilot_bridge.ardupilot import LOITER_FACTOR_FLOOR, LOITER_ROLL_IN_S, Ar
 from autopilot_bridge.bridge import Bridge, BridgeConfig
 from autopilot_bridge.failsafe import Failsafe, FailsafeConfig, VehicleStatus
 from autopilot_bridge.profile import ProfileConfig, Setpoint
-from planner.airframes import airframe
-from planner.loiter import safe_loiter_plan, tangent_loiter_centre
+from planner.core.airframes import airframe
+from planner.core.loiter import safe_loiter_plan, tangent_loiter_centre
 from sim.fleet import Fleet
 
 W = math.radians(3.0)

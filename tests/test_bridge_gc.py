@@ -5,8 +5,8 @@ from __future__ import annotations
 import gc
 
 from autopilot_bridge.bridge import Bridge, BridgeConfig
-from planner.airframes import airframe
-from planner.spec import InitialState, VehicleSpec
+from planner.core.airframes import airframe
+from planner.core.spec import InitialState, VehicleSpec
 
 ORIGIN = {"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 500.0}
 

@@ -14,7 +14,7 @@ import pytest
 
 from autopilot_bridge.link import Hub, MavLink
 from autopilot_bridge.telemetry import TelemetryTracker, check_message
-from planner.frames import LocalFrame
+from planner.core.frames import LocalFrame
 from tests._mavfuzz import GOOD, SYSID, BridgeTarget
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # isort: skip
@@ -232,8 +232,8 @@ def test_the_bridge_report_counts_the_invalid_messages():
     """What the link dropped shows in the end-of-flight report (``skyform fly``/``sim``'s
     report.json, ``vehicles[].bridge.invalid``), not only in the link's counters."""
     from autopilot_bridge.bridge import Bridge, BridgeConfig
-    from planner.airframes import airframe
-    from planner.spec import InitialState, VehicleSpec
+    from planner.core.airframes import airframe
+    from planner.core.spec import InitialState, VehicleSpec
 
     vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     vehicle.bind(("127.0.0.1", 0))

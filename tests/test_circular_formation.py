@@ -16,27 +16,27 @@ from hypothesis import strategies as st
 from mission.errors import InputError
 from mission.schema import load_mission, parse_mission_text
 from mission.verify import verify_plan
-from planner.airframes import airframe
-from planner.circular_formation import (
-    CircularFormationProblem,
-    build_circular_formation,
-    ring_spec,
-    setup_from_spec,
-    slot_phase_error,
-)
-from planner.envelope import admissibility
-from planner.generate import plan_problem
-from planner.orbit import (
+from planner.core.airframes import airframe
+from planner.core.envelope import admissibility
+from planner.core.plan import Plan
+from planner.core.plan import inadmissible_samples as _violations
+from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.engine.problem import InfeasibleStartError
+from planner.engine.registry import plan_problem
+from planner.problems.circular_formation.orbit import (
     CentrePath,
     FrameCircle,
     circle_clearance,
     circle_problems,
     smoother,
 )
-from planner.plan import Plan
-from planner.plan import inadmissible_samples as _violations
-from planner.problem import InfeasibleStartError
-from planner.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.problems.circular_formation.problem import (
+    CircularFormationProblem,
+    build_circular_formation,
+    ring_spec,
+    setup_from_spec,
+    slot_phase_error,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "circular_c172p_6.yaml"

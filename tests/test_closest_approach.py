@@ -1,4 +1,4 @@
-"""planner.plan.closest_approach: the sampled closest pair and the between-samples bound."""
+"""planner.core.plan.closest_approach: the sampled closest pair and the between-samples bound."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.plan import closest_approach
+from planner.core.plan import closest_approach
 
 
 def _brute(p: np.ndarray) -> tuple[float, tuple[int, int], int]:

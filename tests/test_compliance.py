@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from planner.frames import KT_MPS, LocalFrame
-from planner.spec import InitialState
+from planner.core.frames import KT_MPS, LocalFrame
+from planner.core.spec import InitialState
 from sim.compliance import (
     EXIT_COMPLIANT,
     EXIT_VIOLATION,
@@ -197,7 +197,7 @@ def test_geodetic_input_matches_local(standard_rate_flight: FlownSeries) -> None
 def test_radius_check_is_wind_corrected_on_a_flown_turn(c172p_limits: ComplianceLimits) -> None:
     from dataclasses import replace
 
-    from planner.spec import WindSpec
+    from planner.core.spec import WindSpec
     from sim.vehicle import JsbsimVehicle
 
     v_true = 90.0 * KT_MPS * 1.015
@@ -226,7 +226,7 @@ def test_same_slow_speed_with_a_gentle_turn_passes(c172p_limits: ComplianceLimit
 
 
 def test_airspeed_below_v_min_is_a_violation_even_with_stall_margin_left() -> None:
-    from planner.airframes import airframe
+    from planner.core.airframes import airframe
 
     env = airframe("c172p").envelope  # v_min 30, Vs 24: 1.1 Vs = 26.4
     lim = ComplianceLimits.from_envelope(env)

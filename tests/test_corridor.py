@@ -18,10 +18,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mission.schema import load_mission, parse_mission_text, to_spec
-from planner.corridor import CorridorError, CorridorProblem, build_constraint_corridor
-from planner.generate import plan_mission, plan_problem
-from planner.plan import Plan
-from planner.problem import InfeasibleStartError
+from planner.core.plan import Plan
+from planner.engine.problem import InfeasibleStartError
+from planner.engine.registry import plan_mission, plan_problem
+from planner.problems.constraint_corridor.problem import (
+    CorridorError,
+    CorridorProblem,
+    build_constraint_corridor,
+)
 from tests._formation import kinematic_errors, violations
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -54,7 +54,7 @@ def undocumented(modname: str) -> list[str]:
 
 def test_modules_found():
     found = modules()
-    assert "mission.schema" in found and "planner.envelope" in found
+    assert "mission.schema" in found and "planner.core.envelope" in found
 
 
 @pytest.mark.parametrize("modname", modules())

@@ -1,4 +1,4 @@
-"""The distributed engine (planner.problem): agents, messages, recursive feasibility."""
+"""The distributed engine (planner.engine.problem): agents, messages, recursive feasibility."""
 
 from __future__ import annotations
 
@@ -11,9 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mission.schema import load_mission
-from planner.generate import build_problem
-from planner.plan import TRACK_ARRAYS
-from planner.problem import (
+from planner.core.plan import TRACK_ARRAYS
+from planner.engine.problem import (
     AgentReply,
     Decision,
     InProcessTransport,
@@ -21,7 +20,8 @@ from planner.problem import (
     run,
     run_centralised,
 )
-from planner.rigid_formation import FormationProblem
+from planner.engine.registry import build_problem
+from planner.problems.rigid_formation.problem import FormationProblem
 from tests._formation import random_formation, violations
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -141,7 +141,7 @@ class _Broken(Problem[int]):
         return 0
 
     def make_agents(self):
-        from planner.problem import Agent
+        from planner.engine.problem import Agent
 
         class A(Agent[int]):
             index = 0

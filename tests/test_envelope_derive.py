@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 from _cli import run_cli
 
-from planner.envelope import Envelope
-from planner.frames import LocalFrame
-from planner.spec import InitialState
+from planner.core.envelope import Envelope
+from planner.core.frames import LocalFrame
+from planner.core.spec import InitialState
 from sim import envelope_derive as ed
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,8 +19,8 @@ from _cli import run_cli
 from mission.flight import FlightOptions, fly_sim
 from mission.report import build_report, write_report
 from mission.schema import load_mission
-from planner.envelope import admissibility
-from planner.generate import plan_mission
+from planner.core.envelope import admissibility
+from planner.engine.registry import plan_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 FORMATION = ROOT / "examples" / "formation_c172p_4.yaml"

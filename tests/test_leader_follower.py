@@ -22,9 +22,11 @@ from hypothesis import strategies as st
 from mission.errors import InputError
 from mission.planfile import read_plan
 from mission.schema import load_mission, parse_mission_text
-from planner.envelope import admissibility
-from planner.generate import plan_mission
-from planner.leader_follower import (
+from planner.core.envelope import admissibility
+from planner.core.spec import MissionSpec
+from planner.engine.problem import InfeasibleStartError
+from planner.engine.registry import plan_mission
+from planner.problems.leader_follower.problem import (
     ControlGraph,
     FlightState,
     LeaderFollowerController,
@@ -37,8 +39,6 @@ from planner.leader_follower import (
     ss_condition,
     visibility_from_geometry,
 )
-from planner.problem import InfeasibleStartError
-from planner.spec import MissionSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "leader_follower_c172p_5.yaml"
@@ -223,7 +223,7 @@ def test_reassignment_depth_is_minimal_on_random_graphs(case):
 def _planned(wind: tuple[float, float] = (0.0, 0.0)):
     """The example planned without losses (the virtual leader the closed loop follows)."""
     spec = load_mission(EXAMPLE)
-    from planner.spec import WindSpec
+    from planner.core.spec import WindSpec
 
     task = {**spec.task, "losses": []}
     spec = replace(spec, task=task, wind=WindSpec(*wind) if any(wind) else None)
@@ -475,8 +475,8 @@ def test_schema_converts_the_field_of_view():
 # the laws themselves
 # --------------------------------------------------------------------------------------------
 def _one_pair_controller(rel: tuple[float, float]) -> LeaderFollowerController:
-    from planner.airframes import airframe
-    from planner.leader_follower import VirtualLeader
+    from planner.core.airframes import airframe
+    from planner.problems.leader_follower.problem import VirtualLeader
 
     env = airframe("c172p").envelope
     t = np.array([0.0, 1000.0])
@@ -491,8 +491,8 @@ def _one_pair_controller(rel: tuple[float, float]) -> LeaderFollowerController:
 def test_sb_law_at_the_slot_of_a_turning_leader_commands_the_rigid_motion(rel):
     """A follower exactly at its slot (forward a, right b) of a leader in a steady turn
     (V, U): the SB law asks the rigid-body motion of the slot, V_i = sqrt((V - b U)^2 + (a U)^2)
-    and omega = U (planner.virtual_structure.rigid_motion), nothing to correct."""
-    from planner.virtual_structure import rigid_motion
+    and omega = U (planner.core.virtual_structure.rigid_motion), nothing to correct."""
+    from planner.core.virtual_structure import rigid_motion
 
     ctl = _one_pair_controller(rel)
     v, u, psi = 40.0, 0.05, 0.3
@@ -546,8 +546,8 @@ def test_first_command_without_reset_is_the_measured_state_projected():
 def _missions(draw):
     """Random leader-follower missions: 3-6 c172p on distinct 60 m grid slots (altitudes
     stepped by rank), a right or left turn, random sensing and a random link cut."""
-    from planner.airframes import airframe
-    from planner.spec import InitialState, VehicleSpec
+    from planner.core.airframes import airframe
+    from planner.core.spec import InitialState, VehicleSpec
 
     n = draw(st.integers(3, 6))
     cells = draw(

@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 
 from mission.cli import main
 from mission.schema import DT_MIN_S
-from planner.airframes import AIRFRAMES
+from planner.core.airframes import AIRFRAMES
 
 SETTINGS = settings(
     max_examples=int(os.environ.get("SKYFORM_FUZZ_EXAMPLES", "100")),

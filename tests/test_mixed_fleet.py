@@ -13,12 +13,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mission.schema import load_mission
-from planner.airframes import airframe
-from planner.fleet import common_speed_band, no_common_speed, straight_band
-from planner.generate import plan_mission
-from planner.problem import InfeasibleStartError
-from planner.rigid_formation import build_rigid_formation
-from planner.virtual_structure import formation_turn_rate_limit
+from planner.core.airframes import airframe
+from planner.core.fleet import common_speed_band, no_common_speed, straight_band
+from planner.core.virtual_structure import formation_turn_rate_limit
+from planner.engine.problem import InfeasibleStartError
+from planner.engine.registry import plan_mission
+from planner.problems.rigid_formation.problem import build_rigid_formation
 from tests._formation import kinematic_errors, make_spec, rigid_residual, violations
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from mission.atomic import atomic_open
 from mission.errors import InputError
 from mission.planfile import parse_plan, plan_to_json, read_plan, write_plan
-from planner.airframes import AIRFRAMES
-from planner.plan import SCHEMA, TRACK_ARRAYS, Plan, Track, VehiclePlan
+from planner.core.airframes import AIRFRAMES
+from planner.core.plan import SCHEMA, TRACK_ARRAYS, Plan, Track, VehiclePlan
 
 
 def track(n: int = 50, v: float = 40.0, heading: float = 0.3, dt: float = 0.1) -> Track:

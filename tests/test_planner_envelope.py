@@ -1,4 +1,4 @@
-"""planner.envelope: the admissibility function every plan is judged by (issue 3, item 1)."""
+"""planner.core.envelope: the admissibility function every plan is judged by (issue 3, item 1)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.airframes import AIRFRAMES
-from planner.envelope import G0_MPS2, Envelope, admissibility
+from planner.core.airframes import AIRFRAMES
+from planner.core.envelope import G0_MPS2, Envelope, admissibility
 
 C172 = AIRFRAMES["c172p"].envelope
 

@@ -12,9 +12,9 @@ from _verify_tracks import c172p_plan, integrate
 from matplotlib.image import imread
 
 from mission.plots import plot_plan, render_plan
-from planner.airframes import airframe
-from planner.envelope import Envelope
-from planner.plan import Plan, VehiclePlan
+from planner.core.airframes import airframe
+from planner.core.envelope import Envelope
+from planner.core.plan import Plan, VehiclePlan
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -1,6 +1,6 @@
-"""Contract tests over every registered problem (planner/problem.py's promises).
+"""Contract tests over every registered problem (planner/engine/problem.py's promises).
 
-For each mission type in planner.generate.BUILDERS, on its bundled example: the distributed
+For each mission type in planner.engine.registry.BUILDERS, on its bundled example: the distributed
 engine (agents + transport) and the centralised one give the same choices; the feasibility
 control (row 0) is never rejected; every agent reply and decision survives its wire encoding;
 and every sample committed so far is admissible.
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from mission.schema import load_mission
-from planner.generate import BUILDERS, build_problem
-from planner.problem import AgentReply, Decision, InProcessTransport, run, run_centralised
+from planner.engine.problem import AgentReply, Decision, InProcessTransport, run, run_centralised
+from planner.engine.registry import BUILDERS, build_problem
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 STEPS = 200

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planner import radar_deception as rd
-from planner.envelope import G0_MPS2, Envelope
-from planner.problem import InfeasibleStartError, run
-from planner.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.problems.radar_deception import problem as rd
+from planner.core.envelope import G0_MPS2, Envelope
+from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.engine.problem import InfeasibleStartError, run
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -94,7 +94,7 @@ def seed_spec(**kw: float) -> MissionSpec:
 
 
 def assert_feasible(res: rd.DeceptionResult) -> None:
-    """Zero violations (planner.envelope.admissibility), LOS residual, 0 < lam < 1."""
+    """Zero violations (planner.core.envelope.admissibility), LOS residual, 0 < lam < 1."""
     chk = rd.check_plan(res.plan)
     assert chk["violations"] == 0, chk
     ex = res.plan.extras
@@ -165,7 +165,7 @@ def test_example_reaches_goal_feasibly_and_converges(name: str) -> None:
 
 def test_registry_plans_radar_deception() -> None:
     from mission.schema import load_mission
-    from planner.generate import plan_mission
+    from planner.engine.registry import plan_mission
 
     plan = plan_mission(load_mission(EXAMPLES / "radar_deception_c172p_4.yaml"))
     assert {"phantom", "radars", "planning"} <= set(plan.extras)

@@ -49,10 +49,10 @@ AIRFRAME = "ardupilot_plane"
 
 
 def _airframe() -> str:
-    from planner.airframes import AIRFRAMES
+    from planner.core.airframes import AIRFRAMES
 
     if AIRFRAME not in AIRFRAMES:
-        pytest.fail(f"airframe {AIRFRAME!r} missing from planner.airframes")
+        pytest.fail(f"airframe {AIRFRAME!r} missing from planner.core.airframes")
     return AIRFRAME
 
 
@@ -135,7 +135,7 @@ def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path):
 
     from autopilot_bridge.replay import load_flight
     from autopilot_bridge.tlog import read_tlog
-    from planner.airframes import airframe
+    from planner.core.airframes import airframe
     from sim.compliance import ComplianceLimits, FlownSeries, verify_flight
 
     cut_at = 60.0

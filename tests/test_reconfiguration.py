@@ -10,10 +10,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mission.schema import load_mission
-from planner.generate import build_problem, plan_mission
-from planner.problem import run_centralised
-from planner.reconfiguration import ShapeChangeError, plan_phases, segment_min_distance
-from planner.virtual_structure import BLEND_D1_MAX, BLEND_D2_MAX, blend
+from planner.core.virtual_structure import BLEND_D1_MAX, BLEND_D2_MAX, blend
+from planner.engine.problem import run_centralised
+from planner.engine.registry import build_problem, plan_mission
+from planner.problems.reconfiguration.problem import (
+    ShapeChangeError,
+    plan_phases,
+    segment_min_distance,
+)
 from tests._formation import (
     kinematic_errors,
     make_spec,
@@ -161,7 +165,7 @@ def test_most_random_shape_changes_are_plannable():
 
 
 def test_reconfiguration_spec_round_trip_through_builder():
-    from planner.airframes import AIRFRAMES
+    from planner.core.airframes import AIRFRAMES
 
     env = AIRFRAMES["c172p"].envelope
     a = np.array([[0.0, -50.0], [0.0, 50.0], [-60.0, 0.0]])

@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from autopilot_bridge.bridge import setpoints_from_plan
 from autopilot_bridge.replay import formation_error, load_flight, tracks_by_id
 from mission.planfile import write_plan
-from planner.plan import Plan, Track, VehiclePlan
+from planner.core.plan import Plan, Track, VehiclePlan
 
 W = math.radians(3.0)
 

@@ -17,11 +17,8 @@ from scipy.integrate import quad
 
 from mission.planfile import read_plan
 from mission.schema import load_mission
-from planner.envelope import Envelope
-from planner.generate import build_problem, plan_mission, plan_problem
-from planner.problem import InfeasibleStartError, run_centralised
-from planner.rigid_formation import backup_grid
-from planner.virtual_structure import (
+from planner.core.envelope import Envelope
+from planner.core.virtual_structure import (
     VSState,
     advance_vs,
     blend,
@@ -29,6 +26,9 @@ from planner.virtual_structure import (
     member_motion,
     rigid_motion,
 )
+from planner.engine.problem import InfeasibleStartError, run_centralised
+from planner.engine.registry import build_problem, plan_mission, plan_problem
+from planner.problems.rigid_formation.problem import backup_grid
 from tests._formation import (
     kinematic_errors,
     make_spec,
@@ -167,7 +167,7 @@ def _square(env: Envelope, **kw):
 
 
 def test_infeasible_start_names_the_vehicle():
-    from planner.airframes import AIRFRAMES
+    from planner.core.airframes import AIRFRAMES
 
     env = AIRFRAMES["c172p"].envelope
     spec, _ = _square(env)

@@ -17,8 +17,8 @@ from mission.schema import (
     resolve_airframe,
     to_spec,
 )
-from planner.airframes import AIRFRAMES
-from planner.envelope import Envelope
+from planner.core.airframes import AIRFRAMES
+from planner.core.envelope import Envelope
 
 
 @pytest.mark.parametrize("build", [rigid, reconfiguration, radar], ids=lambda f: f.__name__)

@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 from _ports import free_udp_ports
 
-from planner.atmosphere import tas_to_eas
+from planner.core.atmosphere import tas_to_eas
 from tests._sitl import mavutil
 
 M = mavutil.mavlink

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import astuple
 
-from planner.spec import WindSpec
+from planner.core.spec import WindSpec
 from sim.fleet import Fleet
 from tests._sitl import one_vehicle_spec
 

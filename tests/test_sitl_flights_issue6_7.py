@@ -24,10 +24,10 @@ from mission.flight import FlightOptions, FlightRecord, fly_sim
 from mission.report import FlightReport, build_report
 from mission.schema import load_mission
 from mission.verify import verify_plan
-from planner.frames import wrap_pi
-from planner.generate import plan_mission
-from planner.loiter import safe_loiter_plan
-from planner.plan import Plan
+from planner.core.frames import wrap_pi
+from planner.core.loiter import safe_loiter_plan
+from planner.core.plan import Plan
+from planner.engine.registry import plan_mission
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -367,7 +367,7 @@ def test_cut_link_option_on_a_tracked_formation(tmp_path):
 
 @pytest.mark.parametrize("w", [0.0, 0.05, -0.08])
 def test_tangent_loiter_centre_puts_the_dead_reckoned_vehicle_on_the_circle(w):
-    from planner.loiter import tangent_loiter_centre
+    from planner.core.loiter import tangent_loiter_centre
 
     n0, e0, chi0, v, r, ahead = 100.0, -50.0, 0.7, 40.0, 325.0, 6.0
     cn, ce = tangent_loiter_centre(n0, e0, chi0, v, w, r, ahead)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 from pymavlink import mavutil
 
-from planner.atmosphere import tas_to_eas
+from planner.core.atmosphere import tas_to_eas
 from tests._sitl import (
     SYSID,
     command_int,

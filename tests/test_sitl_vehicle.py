@@ -8,8 +8,8 @@ import random
 import numpy as np
 import pytest
 
-from planner.frames import LocalFrame
-from planner.spec import InitialState, WindSpec
+from planner.core.frames import LocalFrame
+from planner.core.spec import InitialState, WindSpec
 from sim.fleet import model_root
 from sim.vehicle import JsbsimVehicle, TrimError, _FastLocal
 
@@ -72,7 +72,7 @@ def test_untrimmable_and_unknown_models_fail_clearly():
 
 
 def test_time_and_altitude_varying_wind_is_the_planner_field():
-    from planner.wind import WindField
+    from planner.core.wind import WindField
 
     wind = WindSpec(2.0, 1.0, variation=((1.5, -0.5, 60.0, 0.5),), gradient=(0.01, 0.0, 300.0))
     field = WindField.from_spec(wind)

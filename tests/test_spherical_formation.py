@@ -18,11 +18,12 @@ from mission.errors import InputError
 from mission.planfile import read_plan
 from mission.schema import load_mission, parse_mission_text, to_spec
 from mission.verify import verify_plan
-from planner.airframes import airframe
-from planner.envelope import admissibility, admissibility_3d
-from planner.problem import InfeasibleStartError, run, run_centralised
-from planner.spec import WindSpec
-from planner.spherical_formation import (
+from planner.core.airframes import airframe
+from planner.core.envelope import admissibility, admissibility_3d
+from planner.core.spec import WindSpec
+from planner.core.wind import WindField
+from planner.engine.problem import InfeasibleStartError, run, run_centralised
+from planner.problems.spherical_formation.problem import (
     GRID_UNITS,
     DelayedNetwork,
     DelayModel,
@@ -36,7 +37,6 @@ from planner.spherical_formation import (
     spanning_tree_problems,
     sphere_spec,
 )
-from planner.wind import WindField
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.airframes import airframe
-from planner.envelope import admissibility
-from planner.plan import Track
+from planner.core.airframes import airframe
+from planner.core.envelope import admissibility
+from planner.core.plan import Track
 from planner.tracking import Measured, Tracker, reference_at, reference_crab
 
 

@@ -17,9 +17,9 @@ from hypothesis import strategies as st
 from mission.cli import main
 from mission.planfile import write_plan
 from mission.verify import climbs, envelope_margins, tolerances, verify_plan
-from planner.airframes import airframe
-from planner.envelope import Envelope, admissibility, admissibility_3d
-from planner.plan import Plan, Track, VehiclePlan
+from planner.core.airframes import airframe
+from planner.core.envelope import Envelope, admissibility, admissibility_3d
+from planner.core.plan import Plan, Track, VehiclePlan
 
 ROOT = Path(__file__).resolve().parents[1]
 C172 = airframe("c172p").envelope
@@ -92,7 +92,7 @@ def test_generated_plans_are_compliant(
 ) -> None:
     """Plans the real planner makes from the bundled examples pass the independent check."""
     from mission.schema import load_mission
-    from planner.generate import plan_mission
+    from planner.engine.registry import plan_mission
 
     path = ROOT / "examples" / example
     plan = plan_mission(load_mission(path))
@@ -394,7 +394,7 @@ def test_line_of_sight_and_rigid_slots_are_checked(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
     from mission.schema import load_mission
-    from planner.generate import plan_mission
+    from planner.engine.registry import plan_mission
 
     rd = plan_mission(load_mission(ROOT / "examples" / "radar_deception_c172p_4.yaml"))
     rc, rep = _report(tmp_path, rd, capsys)
@@ -488,7 +488,8 @@ def test_phantom_without_envelope_is_bad_input(tmp_path: Path) -> None:
     assert f"{path}:{line}: phantom.envelope: missing" in r.stderr
 
 
-# --- cross-check with planner.envelope.admissibility -------------------------------------------
+# --- cross-check with planner.core.envelope.admissibility
+# -------------------------------------------
 
 envelopes = st.builds(
     lambda vs, vmin_f, span, bank, r, a, al: Envelope(
@@ -715,7 +716,7 @@ def test_spherical_example_plan_is_compliant(tmp_path: Path, capsys: pytest.Capt
     """The spherical-formation planner's plan (tracks that climb and descend) passes the 3-D
     re-check."""
     from mission.schema import load_mission
-    from planner.generate import plan_mission
+    from planner.engine.registry import plan_mission
 
     plan = plan_mission(load_mission(ROOT / "examples" / "spherical_4.yaml"))
     assert all(climbs(v.track) for v in plan.vehicles)  # the 3-D forms are the ones applied

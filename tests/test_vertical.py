@@ -1,4 +1,4 @@
-"""Formation altitude changes (planner.vertical and the rigid/reconfiguration plans' up_m)."""
+"""Formation altitude changes (planner.core.vertical and the rigid/reconfiguration plans' up_m)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.airframes import airframe
-from planner.vertical import altitude_profile, vertical_limits
+from planner.core.airframes import airframe
+from planner.core.vertical import altitude_profile, vertical_limits
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -78,7 +78,7 @@ def _climbing_formation(second_up: str = "up_m: 340") -> str:
 def test_rigid_formation_climbs_as_a_whole_and_verifies_in_3d(tmp_path):
     from mission.schema import load_mission
     from mission.verify import verify_plan
-    from planner.generate import plan_mission
+    from planner.engine.registry import plan_mission
 
     plan = plan_mission(load_mission(_mission(tmp_path, _climbing_formation())))
     ups = np.stack([vp.track.up_m for vp in plan.vehicles])
@@ -92,7 +92,7 @@ def test_rigid_formation_climbs_as_a_whole_and_verifies_in_3d(tmp_path):
 
 def test_level_formation_plans_stay_level(tmp_path):
     from mission.schema import load_mission
-    from planner.generate import plan_mission
+    from planner.engine.registry import plan_mission
 
     src = (ROOT / "examples" / "formation_c172p_4.yaml").read_text()
     plan = plan_mission(load_mission(_mission(tmp_path, src)))
@@ -115,7 +115,7 @@ def test_a_climb_longer_than_the_legs_is_refused_at_planning(tmp_path):
 
 def test_reconfiguration_waypoints_take_an_altitude_too(tmp_path):
     from mission.schema import load_mission
-    from planner.generate import plan_mission
+    from planner.engine.registry import plan_mission
 
     src = (ROOT / "examples" / "reconfiguration_6.yaml").read_text()
     spec = load_mission(_mission(tmp_path, src))

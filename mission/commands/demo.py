@@ -17,7 +17,7 @@ from typing import Any
 
 from mission.commands import sim
 from mission.errors import InputError
-from planner.spec import MissionSpec
+from planner.core.spec import MissionSpec
 
 #: The example mission ``skyform demo`` runs (a 4-ship c172p diamond, one 90 degree turn).
 EXAMPLE = "formation_c172p_4.yaml"

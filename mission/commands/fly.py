@@ -159,7 +159,7 @@ def _rejoin_problem(vp: Any, st: Any, t_s: float, tolerance_m: float) -> str | N
     (None: it can): farther than ``tolerance_m`` from the reference horizontally (the same
     margin ``fly`` checks at a fresh start), more than :data:`REJOIN_COURSE_DEG` off its
     course, or :data:`REJOIN_UP_M` off its altitude."""
-    from planner.frames import wrap_pi
+    from planner.core.frames import wrap_pi
     from planner.tracking import reference_at, reference_crab
 
     if st is None:

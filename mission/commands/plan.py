@@ -1,7 +1,7 @@
 """``skyform plan MISSION -o plan.json [--plot plan.png]``: plan a mission, write the plan file.
 
 The mission (YAML) is validated, the planner registered for its ``type``
-(:mod:`planner.generate`) runs the distributed engine (``--centralised`` for the vectorised
+(:mod:`planner.engine.registry`) runs the distributed engine (``--centralised`` for the vectorised
 one, which gives the same plan), and the plan (``skyform.plan/1``, docs/plan-format.md) is
 written atomically.  A summary goes to stdout: samples, time, goal reached, fallback steps,
 messages and bytes per step, CPU time and real-time factor.  Exit 0 when written, 2 on bad input
@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from mission.errors import EXIT_OK, InputError, Problem
-from planner.plan import Plan
+from planner.core.plan import Plan
 
 
 def summary(plan: Plan) -> list[str]:
@@ -96,8 +96,8 @@ def run(args: argparse.Namespace) -> int:
     from mission.outputs import check_output_file, check_plot_file
     from mission.planfile import write_plan
     from mission.schema import load_mission
-    from planner.generate import plan_mission
-    from planner.problem import InfeasibleStartError
+    from planner.engine.problem import InfeasibleStartError
+    from planner.engine.registry import plan_mission
 
     # every output is checked before the (possibly long) planning starts
     check_output_file(args.output, "-o")

@@ -39,7 +39,7 @@ from autopilot_bridge.replay import (
 from autopilot_bridge.tlog import TlogError
 from mission.atomic import write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION, InputError, Problem
-from planner.plan import Plan
+from planner.core.plan import Plan
 
 
 def _f(x: float) -> float | None:
@@ -156,7 +156,7 @@ def check_plan_matches(plan: Plan, flight: Flight, source: str, tlog: str) -> No
     Raises:
         InputError: one line naming ``--plan`` and what does not match.
     """
-    from planner.frames import LocalFrame
+    from planner.core.frames import LocalFrame
 
     def fail(msg: str) -> InputError:
         return InputError(Problem(source, 0, "--plan", f"does not match {tlog}: {msg}"))

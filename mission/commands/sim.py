@@ -1,6 +1,7 @@
 """``skyform sim MISSION [--speedup X] [--out DIR] [--profile P]``: plan and fly it closed loop.
 
-Plans the mission (:func:`planner.generate.plan_mission`), starts its SITL fleet in this process
+Plans the mission (:func:`planner.engine.registry.plan_mission`), starts its SITL fleet in this
+process
 (JSBSim vehicles at their initial states, stepped in lock step on the simulation clock), and
 flies the plan through the autopilot bridge over real UDP loopback: every control tick the
 bridge's telemetry goes into one :class:`planner.tracking.Tracker` per vehicle, whose setpoints
@@ -100,8 +101,8 @@ def link_impairment(args: argparse.Namespace) -> Any:
 
 def plan_or_fail(spec: Any, mission: str) -> Any:
     """Plan ``spec``; a mission that cannot be planned is bad input (exit 2)."""
-    from planner.generate import plan_mission
-    from planner.problem import InfeasibleStartError
+    from planner.engine.problem import InfeasibleStartError
+    from planner.engine.registry import plan_mission
 
     try:
         return plan_mission(spec)

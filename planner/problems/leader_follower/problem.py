@@ -48,12 +48,13 @@ Three parts, all pure computation:
    error) are stable because the airspeed never drops below ``v_min > 0``.
 
    The root of the graph follows the **virtual leader** (a planned, feasible reference of the
-   whole formation through the waypoints, :mod:`planner.rigid_formation`) with the same SB law,
+   whole formation through the waypoints, :mod:`planner.problems.rigid_formation.problem`) with the
+   same SB law,
    its slot being its offset from the virtual leader.  A vehicle lost from the graph loiters:
    a circle of admissible radius about the point where it was lost, as the bridge's failsafe
    flies it (:mod:`autopilot_bridge.failsafe`).
 
-3. **Planning mode** (:func:`plan_leader_follower`, registered in :mod:`planner.generate`):
+3. **Planning mode** (:func:`plan_leader_follower`, registered in :mod:`planner.engine.registry`):
    the virtual leader is planned with the recursive-feasibility engine (rigid virtual structure
    over the same slots), then the controller is run in closed loop on a kinematic model of every
    vehicle (airspeed and turn rate ramp linearly from one sample to the next command, i.e. they
@@ -89,14 +90,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.envelope import Envelope
-from planner.frames import wrap_pi
-from planner.loiter import safe_loiter_plan, tangent_loiter_centre
-from planner.plan import Plan, Track, VehiclePlan, closest_approach
-from planner.problem import InfeasibleStartError, InProcessTransport, run, run_centralised
-from planner.spec import MissionSpec
+from planner.core.envelope import Envelope
+from planner.core.frames import wrap_pi
+from planner.core.loiter import safe_loiter_plan, tangent_loiter_centre
+from planner.core.plan import Plan, Track, VehiclePlan, closest_approach
+from planner.core.spec import MissionSpec
+from planner.core.virtual_structure import GL_NODES, GL_WEIGHTS
+from planner.engine.problem import InfeasibleStartError, InProcessTransport, run, run_centralised
 from planner.tracking import Setpoint, project_setpoint
-from planner.virtual_structure import GL_NODES, GL_WEIGHTS
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -581,7 +582,7 @@ class VirtualLeader:
 
 def loiter_radius(env: Envelope, airspeed_mps: float, factor: float = 1.3) -> tuple[float, float]:
     """(radius m, airspeed m/s) of an admissible loiter near ``airspeed_mps``: the bridge's
-    failsafe loiter, :func:`planner.loiter.safe_loiter_plan`."""
+    failsafe loiter, :func:`planner.core.loiter.safe_loiter_plan`."""
     lp = safe_loiter_plan(env, airspeed_mps, factor)
     return lp.radius_m, lp.airspeed_mps
 
@@ -839,7 +840,7 @@ class LeaderFollowerController:
 
     def _loiter_law(self, k: int, s: FlightState) -> tuple[float, float]:
         """The failsafe's clockwise loiter, joined on a tangent where ``k`` was lost: the same
-        circle the bridge commands (:func:`planner.loiter.tangent_loiter_centre`), without
+        circle the bridge commands (:func:`planner.core.loiter.tangent_loiter_centre`), without
         the bridge's dead-reckoning delay since this model starts the loiter at once."""
         if k not in self._loiter:
             r, v = loiter_radius(self.envs[k], s.airspeed_mps, self.gains.loiter_radius_factor)
@@ -1015,7 +1016,11 @@ def plan_leader_follower(spec: MissionSpec, distributed: bool = True) -> Plan:
     """
     import time
 
-    from planner.rigid_formation import FormationProblem, _slots_array, setup_from_spec
+    from planner.problems.rigid_formation.problem import (
+        FormationProblem,
+        _slots_array,
+        setup_from_spec,
+    )
 
     task = spec.task
     ids = [v.id for v in spec.vehicles]

@@ -30,10 +30,11 @@ Backup law (row 0 of the candidates, and the local option :func:`steer` picks to
 state (phantom straight, ``lam' = lam'' = 0``: the UAV flies parallel at ``lam V``, admissible
 forever when that sample is) in finitely many steps, and every agent simulates it *exactly at
 the sample period* to the steady state before accepting a candidate (the acceptance test of
-:mod:`planner.problem`).  The states live on exact grids (``V``, ``U`` multiples of powers of
+:mod:`planner.engine.problem`).  The states live on exact grids (``V``, ``U`` multiples of powers of
 two; ``lam'``, ``lam''`` integers times fixed quanta), so the ramps are exact in floating point
 and the backup simulated from the next state is bit for bit the tail verified from this one:
-the recursive-feasibility argument of :mod:`planner.problem` holds in floating point, not only
+the recursive-feasibility argument of :mod:`planner.engine.problem` holds in floating point, not
+only
 in exact arithmetic (tested).
 
 Goals.  Team: turn the phantom towards the goal waypoint (braking-limited turn-rate profile) at
@@ -61,10 +62,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.envelope import Envelope, admissibility
-from planner.frames import wrap_pi
-from planner.plan import Plan, Track, VehiclePlan
-from planner.problem import (
+from planner.core.envelope import Envelope, admissibility
+from planner.core.frames import wrap_pi
+from planner.core.plan import Plan, Track, VehiclePlan
+from planner.core.spec import MissionSpec, VehicleSpec
+from planner.engine.problem import (
     Agent,
     AgentReply,
     InfeasibleStartError,
@@ -73,7 +75,6 @@ from planner.problem import (
     run,
     run_centralised,
 )
-from planner.spec import MissionSpec, VehicleSpec
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -290,7 +291,7 @@ def _margins_ok(
     dv: FloatArray,
     dw: FloatArray,
 ) -> BoolArray:
-    """Every envelope margin >= 0 (same formulas as :func:`planner.envelope.admissibility`,
+    """Every envelope margin >= 0 (same formulas as :func:`planner.core.envelope.admissibility`,
     radius with the horizontal speed ``vh``: stricter)."""
     g = env.g_mps2
     n = np.sqrt(1.0 + (v * aw / g) ** 2)
@@ -757,7 +758,7 @@ class DeceptionAgent(Agent[PhantomState]):
         self._record(x.north_m, x.east_m, x.t_s, x.up_m, vn, ve)
 
     def track(self) -> Track:
-        """The recorded samples as a :class:`~planner.plan.Track`."""
+        """The recorded samples as a :class:`~planner.core.plan.Track`."""
         a = np.array(self.samples, dtype=float)
         return Track(
             t_s=a[:, 0],
@@ -1200,7 +1201,7 @@ class RadarDeceptionProblem(Problem[PhantomState]):
 
 
 def phantom_track(states: Sequence[PhantomState]) -> Track:
-    """The phantom's samples as a :class:`~planner.plan.Track`."""
+    """The phantom's samples as a :class:`~planner.core.plan.Track`."""
     a = np.array(
         [
             (s.t_s, s.north_m, s.east_m, s.up_m, s.heading_rad, s.airspeed_mps, s.turn_rate_rps)
@@ -1236,7 +1237,8 @@ class DeceptionResult:
 
 
 def plan_radar_deception(spec: MissionSpec, distributed: bool = True) -> Plan:
-    """Plan a ``radar_deception`` mission: the :class:`~planner.plan.Plan` (see :func:`solve`)."""
+    """Plan a ``radar_deception`` mission: the :class:`~planner.core.plan.Plan` (see
+    :func:`solve`)."""
     return solve(spec, distributed=distributed).plan
 
 
@@ -1257,14 +1259,15 @@ def solve_problem(prob: RadarDeceptionProblem, distributed: bool = True) -> Dece
 
 
 def build_radar_deception(spec: MissionSpec) -> RadarDeceptionProblem:
-    """Builder for :data:`planner.generate.BUILDERS` (``type: radar_deception``)."""
+    """Builder for :data:`planner.engine.registry.BUILDERS` (``type: radar_deception``)."""
     return RadarDeceptionProblem.from_spec(spec)
 
 
 def check_plan(plan: Plan) -> dict[str, Any]:
     """Re-check a radar-deception plan: admissibility of every vehicle and of the phantom.
 
-    Returns ``{"violations": int, "worst": {...}}`` using :func:`planner.envelope.admissibility`.
+    Returns ``{"violations": int, "worst": {...}}`` using
+    :func:`planner.core.envelope.admissibility`.
     """
     out: dict[str, Any] = {"violations": 0, "worst": {}}
     items = [(v.id, v.envelope, v.track) for v in plan.vehicles]

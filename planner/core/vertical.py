@@ -18,7 +18,7 @@ so the sampled mean climb rates change by at most ``a_max dt`` per step (what ``
 verify`` checks).
 
 It changes nothing horizontally: the planar plan keeps its guarantees, and the 3-D
-load factor (turn plus pull-up, :func:`planner.envelope.admissibility_3d`) is checked on the
+load factor (turn plus pull-up, :func:`planner.core.envelope.admissibility_3d`) is checked on the
 result by the caller, who retries with a smaller ``fraction`` when a sample fails.
 """
 
@@ -30,7 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.envelope import Envelope
+from planner.core.envelope import Envelope
 
 FloatArray = NDArray[np.float64]
 

@@ -1,13 +1,15 @@
 """Circular formation with guaranteed separation (seed 003's problem, not its proofs).
 
 The vehicles fly one or more concentric circular orbits about a centre that is fixed or moves
-along waypoints (:class:`planner.orbit.CentrePath`).  Orbit ``o`` has radius ``R_o``, a speed
+along waypoints (:class:`planner.problems.circular_formation.orbit.CentrePath`).  Orbit ``o`` has
+radius ``R_o``, a speed
 ``U_o`` over the ground relative to the centre, a direction (all its vehicles fly the same way)
 and a virtual leader whose bearing from the centre is ``phase_o + rate_o t``
 (``rate_o = +-U_o / R_o``, + clockwise); vehicle ``i`` of the orbit owns the slot at bearing
 ``phase_o + offset_i + rate_o t`` (offsets evenly spaced by default).  The formation is defined
 over the ground; vehicles plan in **airspeed**: air velocity = ground velocity - wind, so on an
-orbit the airspeed, heading and air turn rate vary with the wind (:mod:`planner.orbit`).
+orbit the airspeed, heading and air turn rate vary with the wind
+(:mod:`planner.problems.circular_formation.orbit`).
 
 Motion model.  Every vehicle's reference is a motion ``z(t)`` in the frame moving with the
 centre (complex ``north + i east``), built from closed-form pieces: a **transition** (speed and
@@ -42,12 +44,14 @@ or a transit, above) only if
    ``|d omega/dt|`` against its previous sample, and the heading increment equal to the
    trapezoid of turn rates within ``turn_accel_max dt^2 / 4``, as ``skyform verify`` checks);
 2. its terminal motion is admissible **forever**: proved analytically at build time for every
-   phase and every effective wind within the mission's bounds (:func:`planner.orbit.
+   phase and every effective wind within the mission's bounds
+   (:func:`planner.problems.circular_formation.orbit.
    circle_problems`: upwind/downwind airspeed, downwind air turn radius, bank, stall, rates);
 3. it is **separated** from every other agent's current contract: at every sample until both
    are terminal the distance is at least ``d_sep + S dt / 2`` (``S`` bounds the relative speed,
    so the distance between samples is at least ``d_sep``), and the two terminal motions never
-   come closer than ``d_sep`` (:func:`planner.orbit.circle_clearance`, exact for equal rates).
+   come closer than ``d_sep`` (:func:`planner.problems.circular_formation.orbit.circle_clearance`,
+   exact for equal rates).
 
 Agents update one after another within a step (priority = mission order; Gauss-Seidel), each
 against the contracts as they are at that moment.  Other agents' contracts only change by
@@ -55,7 +59,7 @@ updates that were checked against this agent's current contract, so following it
 admissible and separated.
 
 **Guarantee.**  If the start check passes (every vehicle has an admissible transition into a
-holding circle, pairwise separated as above; :class:`~planner.problem.InfeasibleStartError`
+holding circle, pairwise separated as above; :class:`~planner.engine.problem.InfeasibleStartError`
 naming the vehicles otherwise), then at every time every pair of vehicles is at least
 ``min_separation_m`` apart over the ground (between samples too) and every sample is admissible
 for its envelope, while joining, holding and on the orbit, forever.  On the slot the phase error
@@ -63,7 +67,7 @@ is exactly zero (phase spacing kept); it converges for every vehicle that starts
 
 **Assumptions.**  The vehicles fly their references exactly (tracking errors must be covered by
 the separation margin); separation is horizontal (altitudes are ignored: conservative); the wind
-is uniform horizontally and known (:class:`planner.wind.WindField`: steady + altitude shear +
+is uniform horizontally and known (:class:`planner.core.wind.WindField`: steady + altitude shear +
 sinusoidal gusts); each vehicle flies at its initial altitude; the orbits are pairwise separated
 (radially by ``d_sep``, slots on one orbit by a chord of ``d_sep``; checked).
 
@@ -78,7 +82,7 @@ affect safety: vehicles bound for an outer orbit wait while one bound for an inn
 holds outside their orbit and is not stuck (:meth:`CircularFormationProblem.may_try`), and the
 transits above.
 
-The engine's vote (:mod:`planner.problem`) is trivial here: the shared state is the virtual
+The engine's vote (:mod:`planner.engine.problem`) is trivial here: the shared state is the virtual
 leaders' clock and the only shared candidate (row 0, the backup) advances it; the coupling
 between agents is through separation, handled by the contract protocol above.
 """
@@ -92,9 +96,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.envelope import Envelope
-from planner.frames import wrap_pi
-from planner.orbit import (
+from planner.core.envelope import Envelope
+from planner.core.frames import wrap_pi
+from planner.core.plan import Plan, Track
+from planner.core.spec import MissionSpec
+from planner.core.wind import WindField
+from planner.engine.problem import (
+    Agent,
+    AgentReply,
+    InfeasibleStartError,
+    Problem,
+    RunResult,
+    TeamSetup,
+    team_fields,
+)
+from planner.problems.circular_formation.orbit import (
     CentrePath,
     FrameCircle,
     circle_clearance,
@@ -104,18 +120,6 @@ from planner.orbit import (
     wind_bounds,
     wind_rates,
 )
-from planner.plan import Plan, Track
-from planner.problem import (
-    Agent,
-    AgentReply,
-    InfeasibleStartError,
-    Problem,
-    RunResult,
-    TeamSetup,
-    team_fields,
-)
-from planner.spec import MissionSpec
-from planner.wind import WindField
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -190,7 +194,7 @@ class OrbitSpec:
 class CircularSetup(TeamSetup):
     """Everything the circular problem needs, SI units.
 
-    Attributes (besides :class:`~planner.problem.TeamSetup`'s team):
+    Attributes (besides :class:`~planner.engine.problem.TeamSetup`'s team):
         initial: (N, 4) north, east, heading, airspeed at t = 0.
         dt, duration_max: sample period and time limit, s.
         settle_s: planning continues this long after the last vehicle joined, s.
@@ -1401,8 +1405,8 @@ def ring_spec(
 ) -> MissionSpec:
     """``n`` identical airframes joining ``ceil(n / per_orbit)`` clockwise orbits (radii 900 m,
     1200 m, ...) from a ring 1.5 km outside the outer orbit, evenly spaced, flying clockwise."""
-    from planner.airframes import airframe
-    from planner.spec import InitialState, VehicleSpec, WindSpec
+    from planner.core.airframes import airframe
+    from planner.core.spec import InitialState, VehicleSpec, WindSpec
 
     af = airframe(airframe_name)
     n_orb = math.ceil(n / per_orbit)

@@ -6,7 +6,7 @@ circle of the sphere at polar angle (latitude) ``phi_i``: the horizontal circle 
 ``theta_i = atan2(east - C_e, north - C_n)`` (clockwise from north, unwrapped); the formation is
 the set of relative phases ``theta_i - theta_j = psi*_i - psi*_j`` (seed eq. 17), and the
 virtual leader's phase ``psi_0(t) = psi_0(0) + Omega_0 t`` (seed eq. 18, 21) is the shared
-virtual state of :mod:`planner.problem`.
+virtual state of :mod:`planner.engine.problem`.
 
 Communication.  A directed graph over ``leader`` and the vehicles (edge ``j -> i``: ``i`` hears
 ``j``) that must contain a spanning tree rooted at the leader (seed Assumption 1; checked at
@@ -41,7 +41,8 @@ the delay-free one keeps a delay-dependent, fluctuating phase error (each hop la
 Vehicle motion and wind.  Every vehicle plans in the air: airspeed ``V`` (true, 3-D), heading
 ``h`` and turn rate ``omega`` (air-relative), climb rate ``c``.  Over the ground it moves with
 ``V_h (cos h, sin h) + w(up, t)``, ``V_h = sqrt(V^2 - c^2)``, where ``w`` is the mission's wind
-field (:mod:`planner.wind`: steady, altitude shear, time-varying gusts).  The guidance wants the
+field (:mod:`planner.core.wind`: steady, altitude shear, time-varying gusts).  The guidance wants
+the
 ground velocity ``R_i Omega (tangent) + radial correction`` and turns it into the air velocity
 ``ground - w``: desired airspeed and heading (turn-rate feedforward from the predicted change),
 plus an altitude law towards ``U_i`` (the sphere, seed eq. 1, 8).
@@ -57,8 +58,10 @@ speed band, the stall floor at the larger of the level-turn and the 3-D (turn pl
 load factor, bank, the turn radius with the horizontal airspeed, |dV/dt|, |d omega/dt|, climb
 rate, flight-path angle and vertical acceleration (limits as given, :data:`GUARD`).  The
 backup from the next state is verified exactly as it will be flown (same integers, same
-floats), so the recursive-feasibility argument of :mod:`planner.problem` holds and every sample
-passes :func:`planner.envelope.admissibility` and :func:`planner.envelope.admissibility_3d`.
+floats), so the recursive-feasibility argument of :mod:`planner.engine.problem` holds and every
+sample
+passes :func:`planner.core.envelope.admissibility` and
+:func:`planner.core.envelope.admissibility_3d`.
 Delays, lost or stale messages only change which admissible option is preferred.
 """
 
@@ -73,17 +76,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.envelope import Envelope
-from planner.plan import Plan, Track, VehiclePlan, closest_approach
-from planner.problem import Agent, AgentReply, InfeasibleStartError, Problem, RunResult
-from planner.spec import MissionSpec, VehicleSpec
-from planner.wind import WindField
+from planner.core.envelope import Envelope
+from planner.core.plan import Plan, Track, VehiclePlan, closest_approach
+from planner.core.spec import MissionSpec, VehicleSpec
+from planner.core.wind import WindField
+from planner.engine.problem import Agent, AgentReply, InfeasibleStartError, Problem, RunResult
 
 FloatArray = NDArray[np.float64]
 
 #: Relative shrink of every limit in the agents' checks.  0: the checks are deterministic (the
 #: backup is re-verified from the same floats), and the margins they accept differ from those
-#: of :func:`planner.envelope.admissibility` only by the rounding of equivalent formulas
+#: of :func:`planner.core.envelope.admissibility` only by the rounding of equivalent formulas
 #: (~1e-15 relative), far inside its 1e-9 tolerance; a vehicle may start at exactly v_min.
 GUARD = 0.0
 #: The name of the virtual leader in ``communication.edges``.
@@ -1020,9 +1023,9 @@ def sphere_spec(
     ...`` plus ``u_{n-1} -> u1`` (a directed cycle), delays in ``[0, delay_max_s]``.  Vehicles
     start on their orbit circle (horizontally) with phase errors up to ``phase_error_deg``,
     ``up_offset_m`` below or above their orbit altitude, flying the tangent at the leader rate.
-    ``wind``: a :class:`planner.spec.WindSpec` or None."""
-    from planner.airframes import airframe
-    from planner.spec import InitialState, VehicleSpec
+    ``wind``: a :class:`planner.core.spec.WindSpec` or None."""
+    from planner.core.airframes import airframe
+    from planner.core.spec import InitialState, VehicleSpec
 
     af = airframe(airframe_name)
     rng = np.random.default_rng(seed)

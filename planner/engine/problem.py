@@ -30,7 +30,7 @@ admissible.  Problems must keep ``C[0]`` exactly equal to the backup law.
 Two execution modes give identical results (tested): :class:`Team` runs one agent object per
 vehicle through a :class:`Transport`; a problem may also offer a vectorised evaluation and commit
 over all agents (``evaluate_all``, ``commit_all``) used by :func:`run_centralised`.  Problems
-planned through :mod:`planner.generate` also implement ``to_plan``.
+planned through :mod:`planner.engine.registry` also implement ``to_plan``.
 """
 
 from __future__ import annotations
@@ -44,12 +44,12 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.plan import Track, VehiclePlan
+from planner.core.plan import Track, VehiclePlan
 
 if TYPE_CHECKING:
-    from planner.envelope import Envelope
-    from planner.plan import Plan
-    from planner.spec import MissionSpec
+    from planner.core.envelope import Envelope
+    from planner.core.plan import Plan
+    from planner.core.spec import MissionSpec
 
 S = TypeVar("S")  # shared virtual state
 
@@ -225,7 +225,7 @@ class Problem(ABC, Generic[S]):
 
     def to_plan(self, result: RunResult[S], planning: dict[str, Any] | None = None) -> Plan:
         """The plan of a finished run; ``planning`` (CPU time, mode, ...) goes into
-        ``extras['planning']``.  Problems used by :mod:`planner.generate` implement it."""
+        ``extras['planning']``.  Problems used by :mod:`planner.engine.registry` implement it."""
         raise NotImplementedError(f"{type(self).__name__} does not build plans")
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from planner.envelope import Envelope
+from planner.core.envelope import Envelope
 
 
 @dataclass(frozen=True)

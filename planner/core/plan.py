@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.envelope import Envelope, admissibility
+from planner.core.envelope import Envelope, admissibility
 
 SCHEMA = "skyform.plan/1"
 
@@ -138,7 +138,7 @@ class Plan:
 
 
 def inadmissible_samples(plan: Plan) -> int:
-    """Samples of ``plan`` that :func:`planner.envelope.admissibility` rejects, over all
+    """Samples of ``plan`` that :func:`planner.core.envelope.admissibility` rejects, over all
     vehicles (0 for a plan that keeps skyform's promise)."""
     bad = 0
     for v in plan.vehicles:

@@ -1,8 +1,9 @@
 """Rigid formation keeping with a virtual structure (seed 000, ch. VI), guaranteed feasible.
 
-The vehicles are the members of a virtual structure (:mod:`planner.virtual_structure`).  The
+The vehicles are the members of a virtual structure (:mod:`planner.core.virtual_structure`).  The
 shared controls per step are the structure's speed and turn-rate **rates** ``(A, B)`` (plus the
-shape-change acceleration ``C`` when the structure reconfigures, :mod:`planner.reconfiguration`);
+shape-change acceleration ``C`` when the structure reconfigures,
+:mod:`planner.problems.reconfiguration.problem`);
 they are held constant over the step, so every member's velocity is continuous.
 
 The turn rate lives on an integer grid: ``B = q delta`` and ``U = m delta dt`` with integers
@@ -21,7 +22,8 @@ stall at the load factor, bank, radius, the rate limits against its previous sam
 kinematic consistency ``skyform verify`` checks: heading increment = trapezoid of turn rates
 within ``turn_accel_max dt^2 / 4``) **and** the backup from the resulting state, simulated
 exactly at the sample period, keeps it so until that straight steady state.  This is the
-recursive-feasibility condition of :mod:`planner.problem`.  Margins are shrunk by :data:`GUARD`
+recursive-feasibility condition of :mod:`planner.engine.problem`.  Margins are shrunk by
+:data:`GUARD`
 (relative) so float rounding between the verified and the flown sequences cannot matter (the
 turn rate, on the integer grid, is reproduced exactly).
 
@@ -42,21 +44,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.envelope import admissibility_3d
-from planner.frames import wrap_pi
-from planner.plan import Plan, Track
-from planner.problem import (
-    Agent,
-    AgentReply,
-    InfeasibleStartError,
-    Problem,
-    RunResult,
-    TeamSetup,
-    team_fields,
-)
-from planner.spec import MissionSpec
-from planner.vertical import altitude_profile, vertical_limits
-from planner.virtual_structure import (
+from planner.core.envelope import admissibility_3d
+from planner.core.frames import wrap_pi
+from planner.core.plan import Plan, Track
+from planner.core.spec import MissionSpec
+from planner.core.vertical import altitude_profile, vertical_limits
+from planner.core.virtual_structure import (
     BLEND_D1_MAX,
     BLEND_D2_MAX,
     VSState,
@@ -65,6 +58,15 @@ from planner.virtual_structure import (
     formation_turn_rate_limit,
     member_motion,
     rigid_motion,
+)
+from planner.engine.problem import (
+    Agent,
+    AgentReply,
+    InfeasibleStartError,
+    Problem,
+    RunResult,
+    TeamSetup,
+    team_fields,
 )
 
 FloatArray = NDArray[np.float64]
@@ -80,7 +82,7 @@ MAX_BACKUP_SAMPLES = 2000
 class FormationSetup(TeamSetup):
     """Everything a formation problem needs, in SI units.
 
-    Attributes (besides :class:`~planner.problem.TeamSetup`'s team):
+    Attributes (besides :class:`~planner.engine.problem.TeamSetup`'s team):
         phases: (P, N, 2) slot (forward_m, right_m) of each vehicle in each phase shape.
         shape_phase: phase index of each mission shape (len S; rigid: [0]).
         shape_from_wp: ``from_waypoint`` of each mission shape (rigid: [0]).
@@ -550,7 +552,7 @@ class FormationProblem(Problem[VSState]):
         return gam, cru
 
     def _check_start(self) -> None:
-        from planner.fleet import no_common_speed
+        from planner.core.fleet import no_common_speed
 
         su = self.setup
         msg = no_common_speed(su.ids, su.airframes, su.envelopes)
@@ -763,7 +765,7 @@ class FormationProblem(Problem[VSState]):
     ) -> FloatArray:
         """The formation's altitude change at each sample, m (zeros for a level mission).
 
-        The vertical channel of :mod:`planner.vertical`: the leg to waypoint k flies to its
+        The vertical channel of :mod:`planner.core.vertical`: the leg to waypoint k flies to its
         ``up_m``.  The planar plan does not change; every member's samples are re-checked in 3-D
         (turn plus pull-up load factor, flight-path angle) and the climb is made gentler until
         they pass.
@@ -1006,8 +1008,8 @@ def grid_formation_spec(
 ) -> MissionSpec:
     """A rigid formation of ``n`` identical airframes on a square grid (``spacing_m``), flying
     north at cruise to a waypoint and then turning 90 degrees right to a second one."""
-    from planner.airframes import airframe
-    from planner.spec import InitialState, VehicleSpec
+    from planner.core.airframes import airframe
+    from planner.core.spec import InitialState, VehicleSpec
 
     af = airframe(airframe_name)
     side = math.ceil(math.sqrt(n))

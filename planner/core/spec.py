@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from planner.envelope import Envelope
+from planner.core.envelope import Envelope
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class VehicleSpec:
 @dataclass(frozen=True)
 class WindSpec:
     """Steady wind (the direction it blows towards), plus optional turbulence and an optional
-    deterministic spatiotemporal part (see :mod:`planner.wind`).
+    deterministic spatiotemporal part (see :mod:`planner.core.wind`).
 
     Attributes:
         north_mps, east_mps: wind velocity, m/s.

@@ -2,7 +2,7 @@
 
 Positions are complex numbers ``z = north + 1j * east`` (m), so ``arg`` of a velocity is its
 heading clockwise from north and a positive angular rate is a right (clockwise) turn, as in
-:mod:`planner.frames`.
+:mod:`planner.core.frames`.
 
 * :func:`smoother` -- the quintic smootherstep ``sigma(s)`` with its derivatives and integral
   (C2 blends whose first and second derivatives vanish at both ends).
@@ -12,7 +12,8 @@ heading clockwise from north and a positive angular rate is a right (clockwise) 
 * :class:`FrameCircle` -- uniform circular motion ``z(t) = c + r exp(i (phi + rate t))`` in the
   frame that moves with the centre; :func:`circle_clearance` is the smallest distance two such
   motions ever come to (exact for equal rates, a tight lower bound otherwise).
-* :func:`wind_rates` -- a :class:`planner.wind.WindField` at one altitude with its first two time
+* :func:`wind_rates` -- a :class:`planner.core.wind.WindField` at one altitude with its first two
+time
   derivatives (complex), for planning in airspeed with the formation defined over the ground.
 * :func:`circle_problems` -- analytic proof that flying a frame circle is admissible for an
   envelope **forever**, for every phase and every effective wind ``w_eff = w - dc/dt`` within
@@ -34,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.envelope import Envelope
+from planner.core.envelope import Envelope
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -66,7 +67,7 @@ def smoother(s: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArr
 def wind_rates(field: object, up_m: float, t_s: ArrayLike) -> tuple[ComplexArray, ...]:
     """(w, dw/dt, d2w/dt2) as complex arrays at altitude ``up_m`` and times ``t_s``.
 
-    ``field`` is a :class:`planner.wind.WindField` (steady part, altitude gradient and
+    ``field`` is a :class:`planner.core.wind.WindField` (steady part, altitude gradient and
     sinusoidal gust terms ``(north, east, period, phase)``); the derivatives are analytic.
     """
     t = np.asarray(t_s, dtype=float)

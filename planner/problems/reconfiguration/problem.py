@@ -2,9 +2,10 @@
 
 Design: the slots move along a **shared progress variable** ``s`` (one per shape change):
 ``o_i(s) = o_i^from + sigma(s) (o_i^to - o_i^from)`` with the C2 quintic blend ``sigma`` of
-:func:`planner.virtual_structure.blend`.  ``s'' = C`` is a third shared control, held constant
+:func:`planner.core.virtual_structure.blend`.  ``s'' = C`` is a third shared control, held constant
 over a step like the structure's rates; its backup ramps ``s'`` to zero (the shape freezes),
-so the recursive-feasibility argument of :mod:`planner.rigid_formation` covers shape changes
+so the recursive-feasibility argument of :mod:`planner.problems.rigid_formation.problem` covers
+shape changes
 too (the frozen shape is a rigid structure flying straight).
 
 Separation: every member moves on the straight segment between its two slots and ``sigma`` is
@@ -28,13 +29,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.rigid_formation import (
+from planner.core.spec import MissionSpec
+from planner.problems.rigid_formation.problem import (
     FormationProblem,
     _slots_array,
     min_spacing,
     setup_from_spec,
 )
-from planner.spec import MissionSpec
 
 FloatArray = NDArray[np.float64]
 

@@ -1,7 +1,8 @@
-"""Dispatch: MissionSpec -> Problem -> :class:`planner.plan.Plan`, for any registered mission type.
+"""Dispatch: MissionSpec -> Problem -> :class:`planner.core.plan.Plan`, for any registered mission
+type.
 
 A mission type registers either a builder ``MissionSpec -> Problem`` in :data:`BUILDERS` (the
-problem implements :meth:`planner.problem.Problem.to_plan`), or a whole planner
+problem implements :meth:`planner.engine.problem.Problem.to_plan`), or a whole planner
 ``(MissionSpec, distributed: bool) -> Plan`` in :data:`PLANNERS` (checked first).
 :func:`plan_mission` runs the distributed engine (one agent per vehicle, messages through a
 transport) by default, or the vectorised centralised one (identical result, tested), and
@@ -15,16 +16,16 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from planner.circular_formation import build_circular_formation
-from planner.corridor import build_constraint_corridor
-from planner.leader_follower import plan_leader_follower
-from planner.plan import Plan
-from planner.problem import InProcessTransport, Problem, run, run_centralised
-from planner.radar_deception import build_radar_deception
-from planner.reconfiguration import build_reconfiguration
-from planner.rigid_formation import build_rigid_formation
-from planner.spec import MissionSpec
-from planner.spherical_formation import build_spherical_formation
+from planner.core.plan import Plan
+from planner.core.spec import MissionSpec
+from planner.engine.problem import InProcessTransport, Problem, run, run_centralised
+from planner.problems.circular_formation.problem import build_circular_formation
+from planner.problems.constraint_corridor.problem import build_constraint_corridor
+from planner.problems.leader_follower.problem import plan_leader_follower
+from planner.problems.radar_deception.problem import build_radar_deception
+from planner.problems.reconfiguration.problem import build_reconfiguration
+from planner.problems.rigid_formation.problem import build_rigid_formation
+from planner.problems.spherical_formation.problem import build_spherical_formation
 
 #: mission ``type`` -> builder (MissionSpec -> Problem). Other problem modules add one line.
 BUILDERS: dict[str, Callable[[MissionSpec], Problem[Any]]] = {
@@ -93,9 +94,7 @@ def plan_mission(spec: MissionSpec, distributed: bool = True) -> Plan:
     return plan
 
 
-def measure_steps(
-    problem: Problem[Any], steps: int, distributed: bool = False
-) -> dict[str, float]:
+def measure_steps(problem: Problem[Any], steps: int, distributed: bool = False) -> dict[str, float]:
     """Run up to ``steps`` planning steps and return CPU per step (s), steps run, simulated
     time per CPU second (real-time factor), and traffic per step (distributed mode only)."""
     t0 = time.process_time()

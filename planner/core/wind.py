@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.spec import WindSpec
+from planner.core.spec import WindSpec
 
 FloatArray = NDArray[np.float64]
 

@@ -2,7 +2,7 @@
 
 A formation flies at one structure speed, so its members must share a straight-and-level
 airspeed that is admissible for each of them.  Member ``i`` can fly straight at any speed in
-``[max(v_min, stall_margin * Vs), v_max]`` (:meth:`planner.envelope.Envelope.speed_min` at zero
+``[max(v_min, stall_margin * Vs), v_max]`` (:meth:`planner.core.envelope.Envelope.speed_min` at zero
 turn rate); the team's band is the intersection.  An empty intersection means no formation of
 these airframes exists: the mission is rejected (mission validation and the planners) with one
 line naming the two members whose bands do not overlap and every member's band.
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from planner.envelope import Envelope
+from planner.core.envelope import Envelope
 
 
 def straight_band(env: Envelope) -> tuple[float, float]:

@@ -40,7 +40,8 @@ stall at the level-turn load factor, bank, the rate limits with ``A_lim`` reserv
   and the backup from the next state, rolled out exactly at the sample period with the same
   floating-point additions the engine makes (:meth:`TimingKernel.tails`), stays so until it
   holds a speed inside ``S_i``.  The backup from the next state is the tail of the verified
-  one, bit for bit: the recursive-feasibility contract of :mod:`planner.problem`.  The start is
+  one, bit for bit: the recursive-feasibility contract of :mod:`planner.engine.problem`.  The start
+  is
   checked the same way (:class:`InfeasibleStartError` naming the vehicle otherwise).  So the
   team may cruise faster than a tight stretch ahead allows and brakes just in time for it.
 
@@ -66,10 +67,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.fleet import no_common_speed
-from planner.frames import wrap_pi
-from planner.plan import Plan, Track
-from planner.problem import (
+from planner.core.fleet import no_common_speed
+from planner.core.frames import wrap_pi
+from planner.core.plan import Plan, Track
+from planner.core.spec import MissionSpec
+from planner.engine.problem import (
     Agent,
     AgentReply,
     InfeasibleStartError,
@@ -78,7 +80,6 @@ from planner.problem import (
     TeamSetup,
     team_fields,
 )
-from planner.spec import MissionSpec
 
 FloatArray = NDArray[np.float64]
 
@@ -407,7 +408,7 @@ class SpacingSpec:
 class CorridorSetup(TeamSetup):
     """Everything the corridor problem needs, SI units.
 
-    Attributes (besides :class:`~planner.problem.TeamSetup`'s team):
+    Attributes (besides :class:`~planner.engine.problem.TeamSetup`'s team):
         paths: the flyable paths.
         sync: the shared path parameter map.
         corridor_s, corridor_m: knots of the team's distance-to-path bound Omega_H(s), m.
@@ -1145,8 +1146,8 @@ def lane_corridor_spec(
     (60 m more in the turn), neighbour bands
     +/- 30 % of the lane spacing (wider in the turn); ``length_scale`` stretches the paths (wide
     teams need longer legs for their lane changes)."""
-    from planner.airframes import airframe
-    from planner.spec import InitialState, VehicleSpec
+    from planner.core.airframes import airframe
+    from planner.core.spec import InitialState, VehicleSpec
 
     af = airframe(airframe_name)
     env = af.envelope

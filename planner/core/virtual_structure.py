@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.envelope import Envelope
+from planner.core.envelope import Envelope
 
 FloatArray = NDArray[np.float64]
 

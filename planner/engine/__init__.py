@@ -1,0 +1,1 @@
+"""The problem contract, the distributed and centralised engines, the mission-type registry."""

@@ -1,0 +1,1 @@
+"""One package per mission type (its kernel, problem and agents, output)."""

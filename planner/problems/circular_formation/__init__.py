@@ -1,0 +1,1 @@
+"""The ``circular_formation`` mission type."""

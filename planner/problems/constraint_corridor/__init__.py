@@ -1,0 +1,1 @@
+"""The ``constraint_corridor`` mission type."""

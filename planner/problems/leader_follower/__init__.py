@@ -1,0 +1,1 @@
+"""The ``leader_follower`` mission type."""

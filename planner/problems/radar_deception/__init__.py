@@ -1,0 +1,1 @@
+"""The ``radar_deception`` mission type."""

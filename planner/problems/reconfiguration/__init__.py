@@ -1,0 +1,1 @@
+"""The ``reconfiguration`` mission type."""

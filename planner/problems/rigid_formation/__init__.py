@@ -1,0 +1,1 @@
+"""The ``rigid_formation`` mission type."""

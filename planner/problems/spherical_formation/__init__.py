@@ -1,0 +1,1 @@
+"""The ``spherical_formation`` mission type."""
