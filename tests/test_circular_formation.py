@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from mission.errors import InputError
 from mission.schema import load_mission, parse_mission_text
-from mission.verify import verify_plan
+from mission.verify.plan import verify_plan
 from planner.core.airframes import airframe
 from planner.core.envelope import admissibility
 from planner.core.plan import Plan

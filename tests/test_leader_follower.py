@@ -598,7 +598,7 @@ def _missions(draw):
 def test_random_missions_plan_with_zero_violations(spec):
     """Planning mode on random missions: every sample admissible and `skyform verify`'s
     kinematic consistency holds; the cut vehicle is lost in the last graph."""
-    from mission.verify import verify_plan
+    from mission.verify.plan import verify_plan
 
     plan = plan_mission(spec, distributed=False)
     for vp in plan.vehicles:

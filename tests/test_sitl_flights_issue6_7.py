@@ -23,7 +23,7 @@ from autopilot_bridge.ardupilot import LOITER_FACTOR_FLOOR
 from mission.flight import FlightOptions, FlightRecord, fly_sim
 from mission.report import FlightReport, build_report
 from mission.schema import load_mission
-from mission.verify import verify_plan
+from mission.verify.plan import verify_plan
 from planner.core.frames import wrap_pi
 from planner.core.loiter import safe_loiter_plan
 from planner.core.plan import Plan

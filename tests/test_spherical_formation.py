@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from mission.errors import InputError
 from mission.planfile import read_plan
 from mission.schema import load_mission, parse_mission_text, to_spec
-from mission.verify import verify_plan
+from mission.verify.plan import verify_plan
 from planner.core.airframes import airframe
 from planner.core.envelope import admissibility, admissibility_3d
 from planner.core.spec import WindSpec

@@ -77,7 +77,7 @@ def _climbing_formation(second_up: str = "up_m: 340") -> str:
 
 def test_rigid_formation_climbs_as_a_whole_and_verifies_in_3d(tmp_path):
     from mission.schema import load_mission
-    from mission.verify import verify_plan
+    from mission.verify.plan import verify_plan
     from planner.engine.registry import plan_mission
 
     plan = plan_mission(load_mission(_mission(tmp_path, _climbing_formation())))

@@ -1,7 +1,7 @@
 """``skyform verify PLAN [--json]``: re-check a plan independently of the planner.
 
 Every sample of every vehicle (and of the phantom, when the plan has one) is checked against the
-envelope stored in the plan by :mod:`mission.verify`'s own code, and the plan's kinematics are
+envelope stored in the plan by :mod:`mission.verify.plan`'s own code, and the plan's kinematics are
 checked for consistency. Exit 0 compliant, 1 violation, 2 bad input.
 """
 
@@ -14,7 +14,7 @@ import sys
 from typing import Any
 
 from mission.errors import EXIT_OK, EXIT_VIOLATION, InputError, Problem
-from mission.verify import REL_TOL, verify_file
+from mission.verify.plan import REL_TOL, verify_file
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,6 @@
+"""Verification, one home: independent checks of plans and of flown data.
+
+Import the submodules directly (this package re-exports nothing):
+
+- :mod:`mission.verify.plan`: ``skyform verify``, the re-check of a plan file against its envelopes.
+"""
