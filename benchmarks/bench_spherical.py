@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mission.schema import load_mission
 from planner.core.envelope import admissibility, admissibility_3d
-from planner.engine.problem import run
+from planner.engine.distributed import run
 from planner.problems.spherical_formation.problem import (
     SphereAgent,
     SphericalFormationProblem,

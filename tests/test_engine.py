@@ -12,15 +12,11 @@ from hypothesis import strategies as st
 
 from mission.schema import load_mission
 from planner.core.plan import TRACK_ARRAYS
-from planner.engine.problem import (
-    AgentReply,
-    Decision,
-    InProcessTransport,
-    Problem,
-    run,
-    run_centralised,
-)
+from planner.engine.centralised import run_centralised
+from planner.engine.distributed import run
+from planner.engine.problem import AgentReply, Problem
 from planner.engine.registry import build_problem
+from planner.engine.transport import Decision, InProcessTransport
 from planner.problems.rigid_formation.problem import FormationProblem
 from tests._formation import random_formation, violations
 

@@ -14,8 +14,11 @@ import numpy as np
 import pytest
 
 from mission.schema import load_mission
-from planner.engine.problem import AgentReply, Decision, InProcessTransport, run, run_centralised
+from planner.engine.centralised import run_centralised
+from planner.engine.distributed import run
+from planner.engine.problem import AgentReply
 from planner.engine.registry import BUILDERS, build_problem
+from planner.engine.transport import Decision, InProcessTransport
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 STEPS = 200

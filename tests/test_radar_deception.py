@@ -10,10 +10,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planner.problems.radar_deception import problem as rd
 from planner.core.envelope import G0_MPS2, Envelope
 from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
-from planner.engine.problem import InfeasibleStartError, run
+from planner.engine.distributed import run
+from planner.engine.problem import InfeasibleStartError
+from planner.problems.radar_deception import problem as rd
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -22,7 +22,9 @@ from planner.core.airframes import airframe
 from planner.core.envelope import admissibility, admissibility_3d
 from planner.core.spec import WindSpec
 from planner.core.wind import WindField
-from planner.engine.problem import InfeasibleStartError, run, run_centralised
+from planner.engine.centralised import run_centralised
+from planner.engine.distributed import run
+from planner.engine.problem import InfeasibleStartError
 from planner.problems.spherical_formation.problem import (
     GRID_UNITS,
     DelayedNetwork,

@@ -1,4 +1,4 @@
-"""The common problem interface and the distributed receding-horizon engine.
+"""The problem contract: what every formation problem implements and what the engines promise.
 
 Every formation problem (radar deception, rigid formation, reconfiguration, ...) is written as:
 
@@ -27,17 +27,19 @@ admissible backup (checked at start, :class:`InfeasibleStartError` otherwise), `
 intersection at every step, the intersection is never empty, and every committed sample is
 admissible.  Problems must keep ``C[0]`` exactly equal to the backup law.
 
-Two execution modes give identical results (tested): :class:`Team` runs one agent object per
-vehicle through a :class:`Transport`; a problem may also offer a vectorised evaluation and commit
-over all agents (``evaluate_all``, ``commit_all``) used by :func:`run_centralised`.  Problems
-planned through :mod:`planner.engine.registry` also implement ``to_plan``.
+Two engines run a problem and give identical results (tested):
+:func:`planner.engine.distributed.run` runs one agent object per vehicle, its messages through a
+:class:`planner.engine.transport.Transport`; :func:`planner.engine.centralised.run_centralised`
+uses the problem's (possibly vectorised) evaluation and commit over all agents (``evaluate_all``,
+``commit_all``).  The loop both share is :mod:`planner.engine.loop`.  Problems planned through
+:mod:`planner.engine.registry` also implement ``to_plan``.
 """
 
 from __future__ import annotations
 
 import struct
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
@@ -45,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.core.plan import Track, VehiclePlan
+from planner.engine.transport import TrafficStats
 
 if TYPE_CHECKING:
     from planner.core.envelope import Envelope
@@ -82,88 +85,6 @@ class AgentReply:
         bits = np.frombuffer(data[4:], dtype=np.uint8)
         mask = np.unpackbits(bits, bitorder="little")[:k].astype(bool)
         return cls(agent, mask)
-
-
-@dataclass(frozen=True)
-class Decision:
-    """The team's choice for one step, broadcast to every agent.
-
-    Attributes:
-        index: chosen candidate index (0 = feasibility/backup control).
-        control: the chosen shared control values (m,).
-    """
-
-    index: int
-    control: NDArray[np.float64]
-
-    def encode(self) -> bytes:
-        """Wire form: uint16 index, uint8 m, then m float64 values."""
-        return (
-            struct.pack("<HB", self.index, self.control.size) + self.control.astype("<f8").tobytes()
-        )
-
-    @classmethod
-    def decode(cls, data: bytes) -> Decision:
-        """Inverse of :meth:`encode`."""
-        index, m = struct.unpack_from("<HB", data)
-        control = np.frombuffer(data[3 : 3 + 8 * m], dtype="<f8").astype(float)
-        return cls(index, control)
-
-
-@dataclass
-class TrafficStats:
-    """Messages and bytes moved by a transport.
-
-    Attributes:
-        steps: planning steps run.
-        messages: messages sent (replies and decisions).
-        bytes: payload bytes sent.
-    """
-
-    steps: int = 0
-    messages: int = 0
-    bytes: int = 0
-
-    def per_step(self) -> dict[str, float]:
-        """Average messages and bytes per planning step."""
-        s = max(self.steps, 1)
-        return {"messages_per_step": self.messages / s, "bytes_per_step": self.bytes / s}
-
-
-class Transport(ABC):
-    """How agents and the team exchange their small messages."""
-
-    stats: TrafficStats
-
-    @abstractmethod
-    def gather(self, replies: Sequence[bytes]) -> list[bytes]:
-        """Carry every agent's encoded reply to the team; return what arrived."""
-
-    @abstractmethod
-    def broadcast(self, decision: bytes, n_agents: int) -> bytes:
-        """Carry the team's decision to every agent; return what they received."""
-
-
-class InProcessTransport(Transport):
-    """Delivers messages within one process, counting them as if they crossed a network.
-
-    A broadcast counts one message per receiving agent.
-    """
-
-    def __init__(self) -> None:
-        self.stats = TrafficStats()
-
-    def gather(self, replies: Sequence[bytes]) -> list[bytes]:
-        """Deliver replies (copied, as a network would) and count them."""
-        self.stats.messages += len(replies)
-        self.stats.bytes += sum(len(r) for r in replies)
-        return [bytes(r) for r in replies]
-
-    def broadcast(self, decision: bytes, n_agents: int) -> bytes:
-        """Deliver one decision to ``n_agents`` agents and count it."""
-        self.stats.messages += n_agents
-        self.stats.bytes += n_agents * len(decision)
-        return bytes(decision)
 
 
 class Agent(ABC, Generic[S]):
@@ -218,7 +139,7 @@ class Problem(ABC, Generic[S]):
     def commit_all(
         self, agents: Sequence[Agent[S]], shared: S, control: NDArray[np.float64]
     ) -> None:
-        """Every agent commits ``control`` (used by :func:`run_centralised`); a problem may
+        """Every agent commits ``control`` (used by the centralised engine); a problem may
         override it with a vectorised version that records exactly the same samples."""
         for a in agents:
             a.commit(shared, control)
@@ -285,88 +206,3 @@ class RunResult(Generic[S]):
     fallback_steps: int
     agents: list[Agent[S]]
     traffic: TrafficStats = field(default_factory=TrafficStats)
-
-
-def _choose(cost: NDArray[np.float64], accept: NDArray[np.bool_]) -> int:
-    if not accept[0]:
-        # Cannot happen when the problem keeps the backup law in row 0 (see module docstring).
-        raise AssertionError("feasibility control rejected: recursive feasibility broken")
-    masked = np.where(accept, cost, np.inf)
-    return int(np.argmin(masked))
-
-
-def _drive(
-    problem: Problem[S],
-    vote: Callable[[S, NDArray[np.float64]], NDArray[np.bool_]],
-    apply: Callable[[S, int, NDArray[np.float64]], NDArray[np.float64]],
-    max_steps: int,
-) -> tuple[list[S], list[int], int]:
-    """The receding-horizon loop both execution modes share: each step the problem proposes
-    candidates, ``vote`` returns the team's acceptance mask, the cheapest accepted candidate is
-    chosen and ``apply`` commits it (returning the control the agents committed).  Returns
-    (shared states, choices, fallback steps)."""
-    shared = problem.initial_shared()
-    states = [shared]
-    choices: list[int] = []
-    fallback = 0
-    step = 0
-    while not problem.finished(shared, step) and step < max_steps:
-        cands = problem.candidates(shared)
-        accept = vote(shared, cands)
-        k = _choose(problem.team_cost(shared, cands), accept)
-        fallback += int(k == 0 and accept.sum() == 1)
-        control = apply(shared, k, cands)
-        shared = problem.advance(shared, control)
-        states.append(shared)
-        choices.append(k)
-        step += 1
-    return states, choices, fallback
-
-
-def run(
-    problem: Problem[S], transport: Transport | None = None, max_steps: int = 1_000_000
-) -> RunResult[S]:
-    """Plan distributedly: one agent object per vehicle, messages through ``transport``."""
-    tr = transport or InProcessTransport()
-    agents = problem.make_agents()
-
-    def vote(shared: S, cands: NDArray[np.float64]) -> NDArray[np.bool_]:
-        wire = tr.gather([a.evaluate(shared, cands).encode() for a in agents])
-        accept = np.ones(cands.shape[0], dtype=bool)
-        for msg in wire:
-            accept &= AgentReply.decode(msg).accept
-        return accept
-
-    def apply(shared: S, k: int, cands: NDArray[np.float64]) -> NDArray[np.float64]:
-        dec = Decision.decode(tr.broadcast(Decision(k, cands[k]).encode(), len(agents)))
-        for a in agents:
-            a.commit(shared, dec.control)
-        tr.stats.steps += 1
-        return dec.control
-
-    states, choices, fallback = _drive(problem, vote, apply, max_steps)
-    return RunResult(states, choices, fallback, agents, tr.stats)
-
-
-def run_centralised(problem: Problem[S], max_steps: int = 1_000_000) -> RunResult[S]:
-    """The same computation with every agent evaluated at once (no messages)."""
-    agents = problem.make_agents()
-
-    def vote(shared: S, cands: NDArray[np.float64]) -> NDArray[np.bool_]:
-        return np.all(problem.evaluate_all(agents, shared, cands), axis=0)
-
-    def apply(shared: S, k: int, cands: NDArray[np.float64]) -> NDArray[np.float64]:
-        problem.commit_all(agents, shared, cands[k])
-        return cands[k]
-
-    states, choices, fallback = _drive(problem, vote, apply, max_steps)
-    return RunResult(states, choices, fallback, agents, TrafficStats(steps=len(choices)))
-
-
-def as_dict(x: Any) -> Any:
-    """Helper for problems: numpy scalars/arrays -> JSON-ready python values."""
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    return x

@@ -18,7 +18,10 @@ from typing import Any
 
 from planner.core.plan import Plan
 from planner.core.spec import MissionSpec
-from planner.engine.problem import InProcessTransport, Problem, run, run_centralised
+from planner.engine.centralised import run_centralised
+from planner.engine.distributed import run
+from planner.engine.problem import Problem
+from planner.engine.transport import InProcessTransport
 from planner.problems.circular_formation.problem import build_circular_formation
 from planner.problems.constraint_corridor.problem import build_constraint_corridor
 from planner.problems.leader_follower.problem import plan_leader_follower

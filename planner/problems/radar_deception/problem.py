@@ -66,14 +66,14 @@ from planner.core.envelope import Envelope, admissibility
 from planner.core.frames import wrap_pi
 from planner.core.plan import Plan, Track, VehiclePlan
 from planner.core.spec import MissionSpec, VehicleSpec
+from planner.engine.centralised import run_centralised
+from planner.engine.distributed import run
 from planner.engine.problem import (
     Agent,
     AgentReply,
     InfeasibleStartError,
     Problem,
     RunResult,
-    run,
-    run_centralised,
 )
 
 FloatArray = NDArray[np.float64]
