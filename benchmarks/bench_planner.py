@@ -36,9 +36,7 @@ from planner.core.airframes import airframe
 from planner.core.envelope import admissibility
 from planner.core.plan import Plan
 from planner.core.spec import InitialState, MissionSpec, VehicleSpec
-from planner.engine.centralised import run_centralised
-from planner.engine.distributed import run
-from planner.engine.transport import InProcessTransport
+from planner.engine.problem import InProcessTransport, run, run_centralised
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -261,10 +259,10 @@ def bench_scaling(ns: list[int], steps: int) -> str:
 
 def formation_from_spec(spec: MissionSpec) -> nlp_baseline.FormationMission:
     """The NLP's view of a rigid-formation mission (same envelopes, slots, path, timing)."""
-    from planner.problems.rigid_formation.problem import _slots_array, fit_start
+    from planner.problems.rigid_formation.setup import fit_start, slots_array
 
     ids = [v.id for v in spec.vehicles]
-    slots = _slots_array(ids, spec.task["offsets"])
+    slots = slots_array(ids, spec.task["offsets"])
     start = fit_start(spec, slots)
     return nlp_baseline.FormationMission(
         envelopes=[v.envelope for v in spec.vehicles],

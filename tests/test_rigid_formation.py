@@ -26,10 +26,9 @@ from planner.core.virtual_structure import (
     member_motion,
     rigid_motion,
 )
-from planner.engine.centralised import run_centralised
-from planner.engine.problem import InfeasibleStartError
+from planner.engine.problem import InfeasibleStartError, run_centralised
 from planner.engine.registry import build_problem, plan_mission, plan_problem
-from planner.problems.rigid_formation.problem import backup_grid
+from planner.problems.rigid_formation.kernel import backup_grid
 from tests._formation import (
     kinematic_errors,
     make_spec,

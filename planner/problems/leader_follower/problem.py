@@ -96,10 +96,7 @@ from planner.core.loiter import safe_loiter_plan, tangent_loiter_centre
 from planner.core.plan import Plan, Track, VehiclePlan, closest_approach
 from planner.core.spec import MissionSpec
 from planner.core.virtual_structure import GL_NODES, GL_WEIGHTS
-from planner.engine.centralised import run_centralised
-from planner.engine.distributed import run
-from planner.engine.problem import InfeasibleStartError
-from planner.engine.transport import InProcessTransport
+from planner.engine.problem import InfeasibleStartError, InProcessTransport, run, run_centralised
 from planner.tracking import Setpoint, project_setpoint
 
 FloatArray = NDArray[np.float64]
@@ -1019,16 +1016,13 @@ def plan_leader_follower(spec: MissionSpec, distributed: bool = True) -> Plan:
     """
     import time
 
-    from planner.problems.rigid_formation.problem import (
-        FormationProblem,
-        _slots_array,
-        setup_from_spec,
-    )
+    from planner.problems.rigid_formation.problem import FormationProblem
+    from planner.problems.rigid_formation.setup import setup_from_spec, slots_array
 
     task = spec.task
     ids = [v.id for v in spec.vehicles]
     offsets = task["offsets"]
-    mslots = _slots_array(ids, offsets)
+    mslots = slots_array(ids, offsets)
     shape = {"from_waypoint": 0, "offsets": {k: dict(offsets[k]) for k in ids}}
     t0 = time.process_time()
     vs_task = {**task, "type": "leader_follower"}

@@ -30,12 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.core.spec import MissionSpec
-from planner.problems.rigid_formation.problem import (
-    FormationProblem,
-    _slots_array,
-    min_spacing,
-    setup_from_spec,
-)
+from planner.problems.rigid_formation.problem import FormationProblem
+from planner.problems.rigid_formation.setup import min_spacing, setup_from_spec, slots_array
 
 FloatArray = NDArray[np.float64]
 
@@ -148,7 +144,7 @@ def build_reconfiguration(spec: MissionSpec) -> FormationProblem:
     ids = [v.id for v in spec.vehicles]
     task = spec.task
     shapes_in: list[dict[str, Any]] = list(task["shapes"])
-    shapes = [_slots_array(ids, s["offsets"]) for s in shapes_in]
+    shapes = [slots_array(ids, s["offsets"]) for s in shapes_in]
     spacing = min(min_spacing(s) for s in shapes)
     min_sep = float(task.get("min_separation_m", 0.5 * spacing if np.isfinite(spacing) else 0.0))
     phases, index = plan_phases(shapes, ids, min_sep)
