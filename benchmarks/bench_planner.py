@@ -36,7 +36,9 @@ from planner.core.airframes import airframe
 from planner.core.envelope import admissibility
 from planner.core.plan import Plan
 from planner.core.spec import InitialState, MissionSpec, VehicleSpec
-from planner.engine.problem import InProcessTransport, run, run_centralised
+from planner.engine.centralised import run_centralised
+from planner.engine.distributed import run
+from planner.engine.transport import InProcessTransport
 
 ROOT = Path(__file__).resolve().parents[1]
 

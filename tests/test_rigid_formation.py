@@ -26,7 +26,8 @@ from planner.core.virtual_structure import (
     member_motion,
     rigid_motion,
 )
-from planner.engine.problem import InfeasibleStartError, run_centralised
+from planner.engine.centralised import run_centralised
+from planner.engine.problem import InfeasibleStartError
 from planner.engine.registry import build_problem, plan_mission, plan_problem
 from planner.problems.rigid_formation.kernel import backup_grid
 from tests._formation import (

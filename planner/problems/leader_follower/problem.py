@@ -96,7 +96,10 @@ from planner.core.loiter import safe_loiter_plan, tangent_loiter_centre
 from planner.core.plan import Plan, Track, VehiclePlan, closest_approach
 from planner.core.spec import MissionSpec
 from planner.core.virtual_structure import GL_NODES, GL_WEIGHTS
-from planner.engine.problem import InfeasibleStartError, InProcessTransport, run, run_centralised
+from planner.engine.centralised import run_centralised
+from planner.engine.distributed import run
+from planner.engine.problem import InfeasibleStartError
+from planner.engine.transport import InProcessTransport
 from planner.tracking import Setpoint, project_setpoint
 
 FloatArray = NDArray[np.float64]
