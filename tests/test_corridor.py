@@ -18,14 +18,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mission.schema import load_mission, parse_mission_text, to_spec
+from mission.verify.plan import verify_plan
 from planner.core.plan import Plan
 from planner.engine.problem import InfeasibleStartError
 from planner.engine.registry import plan_mission, plan_problem
-from planner.problems.constraint_corridor.problem import (
-    CorridorError,
-    CorridorProblem,
-    build_constraint_corridor,
-)
+from planner.problems.constraint_corridor.paths import CorridorError
+from planner.problems.constraint_corridor.problem import CorridorProblem, build_constraint_corridor
 from tests._formation import kinematic_errors, violations
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,32 +44,6 @@ def _dist_to_polyline(pn: np.ndarray, pe: np.ndarray, pts: np.ndarray) -> np.nda
         t = np.maximum(t, 0.0) if k == len(pts) - 2 else np.clip(t, 0.0, 1.0)
         best = np.minimum(best, np.hypot(pn - a[0] - t * d[0], pe - a[1] - t * d[1]))
     return best
-
-
-def _interp(s: np.ndarray, knots: list[dict[str, float]], key: str) -> np.ndarray:
-    return np.interp(s, [k["s_m"] for k in knots], [k[key] for k in knots])
-
-
-def bound_slack(plan: Plan) -> tuple[float, float]:
-    """Smallest slack (m) of the corridor and of the spacing bands over the plan's samples,
-    recomputed from the tracks and the mission's paths/knots in the plan (< 0: crossed)."""
-    cor = plan.extras["corridor"]
-    s = np.array(cor["reference"]["s_m"])
-    tracks = {v.id: v.track for v in plan.vehicles}
-    worst_c = math.inf
-    for vid, tr in tracks.items():
-        width = _interp(s, cor["bounds"]["corridor_by_vehicle"][vid], "half_width_m")
-        pts = np.array([[p["north_m"], p["east_m"]] for p in cor["paths"][vid]])
-        d = _dist_to_polyline(tr.north_m, tr.east_m, pts)
-        worst_c = min(worst_c, float(np.min(width - d)))
-    worst_s = math.inf
-    for sp in cor["bounds"]["spacing"]:
-        a, b = (tracks[x] for x in sp["between"])
-        d = np.hypot(a.north_m - b.north_m, a.east_m - b.east_m)
-        lo = _interp(s, sp["knots"], "min_m")
-        hi = _interp(s, sp["knots"], "max_m")
-        worst_s = min(worst_s, float(np.min(d - lo)), float(np.min(hi - d)))
-    return worst_c, worst_s
 
 
 def dense_slack(prob: CorridorProblem, step_m: float = 0.25) -> tuple[float, float]:
@@ -98,12 +70,21 @@ def dense_slack(prob: CorridorProblem, step_m: float = 0.25) -> tuple[float, flo
 
 
 def check_plan(plan: Plan) -> None:
-    """Zero envelope violations, consistent kinematics, no bound crossed."""
+    """Zero envelope violations, consistent kinematics, no bound crossed: the bounds are
+    rechecked by the independent verifier ``skyform verify`` runs (mission.verify.plan), which
+    must apply the corridor check to every vehicle and the spacing check to every bounded pair,
+    with a slack of at least zero at every sample (its rows carry a 1e-9 m tolerance)."""
     assert violations(plan) == 0
     e_pos, e_head = kinematic_errors(plan)
     assert e_pos <= 1.0 and e_head <= 1.0
-    c, s = bound_slack(plan)
-    assert c >= 0.0 and s >= 0.0, (c, s)
+    ver = verify_plan(plan)
+    assert ver.ok, ver.table()
+    rows = [(t.id, w) for t in ver.tracks for w in t.mission]
+    assert {tid for tid, w in rows if w.name == "corridor"} == {v.id for v in plan.vehicles}
+    n_pairs = len(plan.extras["corridor"]["bounds"]["spacing"])
+    assert sum(w.name == "spacing" for _, w in rows) == n_pairs
+    worst = min(w.margin for _, w in rows if w.name in ("corridor", "spacing"))
+    assert worst >= 1e-9, ver.table()
 
 
 # --- the example -----------------------------------------------------------------------------
