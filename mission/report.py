@@ -2,9 +2,10 @@
 
 Built from a :class:`mission.flight.FlightRecord`:
 
-* flown compliance: :func:`sim.compliance.verify_flight` on each vehicle's simulator states
+* flown compliance: :func:`mission.verify.flown.verify_flight` on each vehicle's simulator states
   (:class:`sim.vehicle.FlownState` sampled during the run), with the airframe's limits
-  (:func:`sim.compliance.limits_for`, the plan's envelope when the mission overrides it);
+  (:func:`sim.envelope_derive.airframe_limits`, the plan's envelope when the mission overrides
+  it);
 * setpoint admissibility: :func:`planner.core.envelope.admissibility` on the stream of airspeed and
   turn-rate setpoints actually sent to each vehicle (the profile's hold before guidance
   included);
@@ -34,6 +35,7 @@ from matplotlib.figure import Figure
 from mission.atomic import write_bytes, write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION
 from mission.flight import FlightRecord
+from mission.verify.flown import ComplianceLimits, FlownSeries, verify_flight
 from planner.core.envelope import Envelope, admissibility
 from planner.core.plan import Plan, Track
 
@@ -51,10 +53,10 @@ def _f(x: float | None) -> float | None:
 def compliance_limits(airframe: str, env: Envelope) -> Any:
     """Flown-compliance limits of a vehicle: the airframe's (alpha at CLmax included), or the
     plan's envelope when the mission changed it (custom airframes: no alpha check)."""
-    from sim.compliance import ComplianceLimits, limits_for
+    from sim.envelope_derive import airframe_limits
 
     try:
-        lim = limits_for(airframe)
+        lim = ComplianceLimits.from_envelope(*airframe_limits(airframe))
     except KeyError:
         return ComplianceLimits.from_envelope(env)
     if (
@@ -72,7 +74,7 @@ class VehicleResult:
 
     Attributes:
         id: vehicle id.
-        compliance: :class:`sim.compliance.ComplianceResult` of the flown states.
+        compliance: :class:`mission.verify.flown.ComplianceResult` of the flown states.
         setpoints_ok: every setpoint sent was admissible.
         setpoints_bad: number of inadmissible setpoints.
         setpoint_worst: per constraint, the smallest margin of the setpoints (SI units).
@@ -323,7 +325,6 @@ def _setpoint_check(env: Envelope, cmd: dict[str, np.ndarray]) -> tuple[bool, in
 def build_report(record: FlightRecord) -> FlightReport:
     """Judge a flight (see the module docstring)."""
     from autopilot_bridge.replay import formation_error, los_residual
-    from sim.compliance import FlownSeries, verify_flight
 
     plan = record.plan
     flown = {vid: record.flown_track(vid) for vid, st in record.flown.items() if len(st) >= 2}

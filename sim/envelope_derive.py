@@ -614,6 +614,43 @@ def write_cache(
     return write_text(p, json.dumps(doc, indent=2, sort_keys=False) + "\n")
 
 
+def airframe_limits(airframe: str) -> tuple[Envelope, float]:
+    """The envelope and alpha at CLmax of a named airframe, for the flown-compliance verifier
+    (``mission.verify.flown.ComplianceLimits.from_envelope(env, alpha_clmax_rad)``).
+
+    The envelope is planner.core.airframes' curated one where it has the airframe, else the
+    cached derivation's.  Alpha at CLmax (rad) comes from the envelope cache
+    (sim/data/envelopes.json) first, else from a static alpha sweep of the JSBSim model (a
+    fraction of a second); nan when the airframe is curated but has no JSBSim model.
+
+    Args:
+        airframe: airframe name as written in mission files.
+
+    Returns:
+        (envelope, alpha_clmax_rad).
+
+    Raises:
+        KeyError: unknown airframe.
+    """
+    cache = load_cache()
+    alpha = math.nan
+    env: Envelope | None = AIRFRAMES[airframe].envelope if airframe in AIRFRAMES else None
+    if airframe in cache:
+        d = cache[airframe]
+        alpha = math.radians(d.alpha_clmax_deg)
+        env = env or d.as_envelope()
+    else:
+        try:
+            sweep = alpha_sweep(airframe)
+            alpha = math.radians(sweep.alpha_clmax_deg)
+        except KeyError:
+            if env is None:
+                raise KeyError(f"unknown airframe {airframe!r}") from None
+        if env is None:
+            env = derive(airframe, fly=False).as_envelope()
+    return env, alpha
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m sim.envelope_derive [NAME ...]``: derive and cache (default: every model of
     planner.core.airframes that JSBSim has, plus the project's own models)."""

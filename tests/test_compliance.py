@@ -1,4 +1,4 @@
-"""Flown-compliance verifier (sim.compliance) on real JSBSim flights and on plain arrays.
+"""Flown-compliance verifier (mission.verify.flown) on real JSBSim flights and on plain arrays.
 
 The flights are flown once per session by the sim.vehicle inner loop: a c172p at 60 KCAS
 commanded to turn at 20 deg/s (an accelerated stall, see shared/reference/jsbsim.md) and a
@@ -12,17 +12,17 @@ import math
 import numpy as np
 import pytest
 
-from planner.core.frames import KT_MPS, LocalFrame
-from planner.core.spec import InitialState
-from sim.compliance import (
+from mission.verify.flown import (
     EXIT_COMPLIANT,
     EXIT_VIOLATION,
     ComplianceLimits,
     FlownSeries,
-    limits_for,
     track_curvature,
     verify_flight,
 )
+from planner.core.frames import KT_MPS, LocalFrame
+from planner.core.spec import InitialState
+from sim.envelope_derive import airframe_limits
 
 ORIGIN = LocalFrame(47.0, 8.0, 300.0)
 
@@ -52,7 +52,7 @@ def standard_rate_flight() -> FlownSeries:
 
 @pytest.fixture(scope="session")
 def c172p_limits() -> ComplianceLimits:
-    return limits_for("c172p")
+    return ComplianceLimits.from_envelope(*airframe_limits("c172p"))
 
 
 def test_c172p_steep_slow_turn_is_flagged_as_stall(
@@ -176,7 +176,8 @@ def test_uav_power_off_pitch_up_stalls_observably() -> None:
     for _ in range(120):
         v.step(12)
         states.append(v.state())
-    r = verify_flight(FlownSeries.from_states(states), limits_for("skywalker_x8"))
+    lim = ComplianceLimits.from_envelope(*airframe_limits("skywalker_x8"))
+    r = verify_flight(FlownSeries.from_states(states), lim)
     assert r.exit_code == EXIT_VIOLATION
     assert not r.checks["stall_flag"].ok and not r.checks["alpha"].ok
     assert r.checks["turn_radius"].ok and r.checks["bank"].ok  # wings level throughout

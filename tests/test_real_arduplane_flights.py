@@ -135,8 +135,8 @@ def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path):
 
     from autopilot_bridge.replay import load_flight
     from autopilot_bridge.tlog import read_tlog
+    from mission.verify.flown import ComplianceLimits, FlownSeries, verify_flight
     from planner.core.airframes import airframe
-    from sim.compliance import ComplianceLimits, FlownSeries, verify_flight
 
     cut_at = 60.0
     flight = fly_formation(

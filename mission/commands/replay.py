@@ -1,7 +1,7 @@
 """``skyform replay FLIGHT.tlog [--plan plan.json] [--out DIR] [--json] [--to URL --rate X]``.
 
 Rebuilds each vehicle's flown track from a tlog (ours or any ground station's), re-runs the
-flown-compliance verifier on it (:mod:`sim.compliance`, when installed), compares the formation
+flown-compliance verifier on it (:mod:`mission.verify.flown`), compares the formation
 with the plan (pairwise-distance RMS; line-of-sight residual for radar deception), and plots
 like ``skyform sim``.  ``--to udpout:HOST:PORT`` re-streams the log (vehicle frames as recorded)
 so a ground station can watch, ``--rate`` times faster than recorded.  Logs it did not write are
@@ -39,6 +39,7 @@ from autopilot_bridge.replay import (
 from autopilot_bridge.tlog import TlogError
 from mission.atomic import write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION, InputError, Problem
+from mission.verify.flown import ComplianceLimits, FlownSeries, verify_flight
 from planner.core.plan import Plan
 
 
@@ -68,10 +69,10 @@ def _vehicle_summary(flight: Flight, sysid: int, vid: str) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class FlownVerdict:
-    """sim.compliance over every planned vehicle that flew.
+    """mission.verify.flown over every planned vehicle that flew.
 
     Attributes:
-        results: vehicle id -> :class:`sim.compliance.ComplianceResult`.
+        results: vehicle id -> :class:`mission.verify.flown.ComplianceResult`.
         not_applied: planned vehicle id -> why its flight could not be checked at all (not in
             the log, too few position samples); any entry makes the verdict not compliant.
     """
@@ -94,10 +95,10 @@ class FlownVerdict:
 
 
 def _compliance(plan: Plan | None, flight: Flight, ids: dict[int, str]) -> FlownVerdict | None:
-    """Run the flown-compliance verifier (sim.compliance) on each planned vehicle's track."""
+    """Run the flown-compliance verifier (mission.verify.flown) on each planned vehicle's track."""
     if plan is None:
         return None
-    from sim.compliance import ComplianceLimits, FlownSeries, limits_for, verify_flight
+    from sim.envelope_derive import airframe_limits
 
     results: dict[str, Any] = {}
     skipped: dict[str, str] = {}
@@ -117,7 +118,7 @@ def _compliance(plan: Plan | None, flight: Flight, ids: dict[int, str]) -> Flown
             skipped[vp.id] = f"not applied: only {len(ft.track)} position sample(s) in the log"
             continue
         try:
-            lim = limits_for(vp.airframe)
+            lim = ComplianceLimits.from_envelope(*airframe_limits(vp.airframe))
             if lim.v_stall_mps != vp.envelope.v_stall_mps or lim.r_min_m != vp.envelope.r_min_m:
                 lim = ComplianceLimits.from_envelope(vp.envelope, lim.alpha_clmax_rad)
         except KeyError:  # custom airframe: the plan's envelope, no alpha check

@@ -2,7 +2,9 @@
 
 Input is plain arrays (:class:`FlownSeries`), so the same checks run on simulator output
 (:meth:`FlownSeries.from_states` over :class:`sim.vehicle.FlownState`) and on a tlog reader's
-arrays. Checks (each a signed margin per sample, >= 0 compliant):
+arrays.  The limits are handed in (:class:`ComplianceLimits`, e.g. from an :class:`Envelope` and
+the alpha at CLmax that :func:`sim.envelope_derive.airframe_limits` looks up): this module imports
+neither the simulator nor the bridge. Checks (each a signed margin per sample, >= 0 compliant):
 
 * ``stall_speed``: ``V_cal - k Vs sqrt(n)`` (m/s). ``V_cal`` is calibrated airspeed when given
   (Vs is a sea-level equivalent airspeed), else true airspeed. ``n`` is the measured normal load
@@ -517,34 +519,3 @@ def verify_flight(series: FlownSeries, limits: ComplianceLimits) -> ComplianceRe
     }
     required = tuple(n for n in why if n in checks)
     return ComplianceResult(checks, float(t[0]), float(t[-1]), required, why)
-
-
-def limits_for(airframe: str, **kw: float) -> ComplianceLimits:
-    """Limits of a named airframe: its envelope plus alpha at CLmax from the derived data.
-
-    Looks in the envelope cache first (sim/data/envelopes.json), then derives the static part
-    (a fraction of a second) when the airframe has a JSBSim model.
-
-    Raises:
-        KeyError: unknown airframe.
-    """
-    from planner.core.airframes import AIRFRAMES
-    from sim import envelope_derive as ed
-
-    cache = ed.load_cache()
-    alpha = math.nan
-    env: Envelope | None = AIRFRAMES[airframe].envelope if airframe in AIRFRAMES else None
-    if airframe in cache:
-        d = cache[airframe]
-        alpha = math.radians(d.alpha_clmax_deg)
-        env = env or d.as_envelope()
-    else:
-        try:
-            sweep = ed.alpha_sweep(airframe)
-            alpha = math.radians(sweep.alpha_clmax_deg)
-        except KeyError:
-            if env is None:
-                raise KeyError(f"unknown airframe {airframe!r}") from None
-        if env is None:
-            env = ed.derive(airframe, fly=False).as_envelope()
-    return ComplianceLimits.from_envelope(env, alpha, **kw)
