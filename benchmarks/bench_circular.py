@@ -4,7 +4,7 @@
     distributed engine (one agent object per vehicle, contracts on the shared board) and the
     centralised loop (same plan), plus the separation and join figures;
 (b) scaling with N (3, 6, 12, 24, 48 c172p joining orbits of 12 from a ring 1.5 km outside the
-    outer orbit, 10 Hz, :func:`planner.problems.circular_formation.problem.ring_spec`): CPU per
+    outer orbit, 10 Hz, :func:`tests._orbit_workloads.ring_spec`): CPU per
     planning step,
     its ratio to N = 3, join attempts, vehicles joined, real-time factor.
 
@@ -29,7 +29,8 @@ from mission.schema import load_mission
 from planner.core.plan import Plan, inadmissible_samples
 from planner.core.spec import MissionSpec
 from planner.engine.registry import plan_problem
-from planner.problems.circular_formation.problem import build_circular_formation, ring_spec
+from planner.problems.circular_formation.problem import build_circular_formation
+from tests._orbit_workloads import ring_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "circular_c172p_6.yaml"

@@ -30,13 +30,13 @@ from planner.problems.circular_formation.orbit import (
     circle_problems,
     smoother,
 )
+from planner.problems.circular_formation.output import slot_phase_error
 from planner.problems.circular_formation.problem import (
     CircularFormationProblem,
     build_circular_formation,
-    ring_spec,
-    setup_from_spec,
-    slot_phase_error,
 )
+from planner.problems.circular_formation.setup import setup_from_spec
+from tests._orbit_workloads import ring_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "circular_c172p_6.yaml"

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -99,3 +100,18 @@ class WindField:
         return sum(
             2.0 * math.pi / period * math.hypot(an, ae) for an, ae, period, _ in self.variation
         )
+
+    def plan_extras(self) -> dict[str, Any] | None:
+        """The plan's ``wind`` extras (docs/plan-format.md), or None when calm: the steady part
+        (m/s) and, for a field varying with time or altitude (which ``skyform verify``
+        evaluates at every sample), its ``variation`` and ``gradient`` too."""
+        if not self.steady:
+            return {
+                "north_mps": self.north_mps,
+                "east_mps": self.east_mps,
+                "variation": [list(v) for v in self.variation],
+                "gradient": None if self.gradient is None else list(self.gradient),
+            }
+        if self.north_mps or self.east_mps:
+            return {"north_mps": self.north_mps, "east_mps": self.east_mps}
+        return None

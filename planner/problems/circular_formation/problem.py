@@ -96,40 +96,46 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.core.envelope import Envelope
-from planner.core.frames import wrap_pi
-from planner.core.plan import Plan, Track
+from planner.core.plan import Plan
 from planner.core.spec import MissionSpec
-from planner.core.wind import WindField
 from planner.engine.problem import (
     Agent,
     AgentReply,
     InfeasibleStartError,
     Problem,
     RunResult,
-    TeamSetup,
-    team_fields,
+)
+from planner.problems.circular_formation import output
+from planner.problems.circular_formation.contract import (
+    CHUNK,
+    Contract,
+    Limits,
+    Medium,
+    separated,
+)
+from planner.problems.circular_formation.motion import (
+    blend_mean_rate,
+    blend_motion,
+    blend_phase_error,
+    blend_psi,
+    ceil_steps,
+    transition,
 )
 from planner.problems.circular_formation.orbit import (
-    CentrePath,
     FrameCircle,
     circle_clearance,
     circle_problems,
     min_feasible_radius,
-    smoother,
     wind_bounds,
     wind_rates,
 )
+from planner.problems.circular_formation.setup import CircularSetup, setup_from_spec
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
-#: Relative shrink of every limit in the agents' checks (float rounding, never physics).
-GUARD = 1e-7
 #: Margin (fraction) of the analytic forever-checks of holding circles and orbits.
 FOREVER_GUARD = 0.02
-#: Terminal samples are evaluated in aligned chunks of this many samples (cached, bit-exact).
-CHUNK = 512
 #: Straight-flight durations tried before rolling into the initial holding circle, s.
 STRAIGHT_OPTIONS_S = (0.0, 5.0, 10.0, 20.0, 30.0, 45.0, 60.0, 90.0, 120.0, 180.0)
 #: Durations of the transit blends (holding circle moved nearer the orbits), s.
@@ -155,72 +161,6 @@ STUCK_FAILS = 3
 STRAIGHT_RAMP = 0.6
 #: Straight-leg candidates given the full check per attempt (after the coarse prefilter).
 STRAIGHT_FULL_CHECKS = 4
-#: Gauss-Legendre nodes/weights on [0, 1] for the transition's position integral.
-_GX, _GW = np.polynomial.legendre.leggauss(8)
-GL_X = 0.5 * (_GX + 1.0)
-GL_W = 0.5 * _GW
-
-
-# --------------------------------------------------------------------------------------------
-# setup
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class OrbitSpec:
-    """One orbit of the formation (SI).
-
-    Attributes:
-        radius: R, m.
-        speed: U, speed over the ground relative to the centre, m/s.
-        rate: signed angular rate, rad/s (+ clockwise).
-        phase0: bearing of the virtual leader at t = 0, rad.
-        members: vehicle indices on this orbit.
-        offsets: slot bearing offset of each member from the leader, rad.
-    """
-
-    radius: float
-    speed: float
-    rate: float
-    phase0: float
-    members: tuple[int, ...]
-    offsets: tuple[float, ...]
-
-    @property
-    def direction(self) -> str:
-        """``cw`` or ``ccw``."""
-        return "cw" if self.rate > 0 else "ccw"
-
-
-@dataclass(frozen=True)
-class CircularSetup(TeamSetup):
-    """Everything the circular problem needs, SI units.
-
-    Attributes (besides :class:`~planner.engine.problem.TeamSetup`'s team):
-        initial: (N, 4) north, east, heading, airspeed at t = 0.
-        dt, duration_max: sample period and time limit, s.
-        settle_s: planning continues this long after the last vehicle joined, s.
-        min_separation: guaranteed minimum horizontal distance, m.
-        centre: the orbit centre's motion.
-        wind: the mission's wind field.
-        orbits: the orbits.
-        holding_speed, holding_radius: holding-circle speed (m/s) and radius (m), or None to
-            choose (the smallest radius admissible forever for every vehicle, +10 %).
-        join_min_s, join_max_s: shortest and longest join blend tried, s.
-        retry_s: period of the join attempts, s.
-    """
-
-    initial: FloatArray
-    dt: float
-    duration_max: float
-    settle_s: float
-    min_separation: float
-    centre: CentrePath
-    wind: WindField
-    orbits: tuple[OrbitSpec, ...]
-    holding_speed: float | None = None
-    holding_radius: float | None = None
-    join_min_s: float = 60.0
-    join_max_s: float = 900.0
-    retry_s: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -273,310 +213,6 @@ class OrbitClock:
     t: float
 
 
-# --------------------------------------------------------------------------------------------
-# per-vehicle medium (effective wind over the sample grid) and air quantities
-# --------------------------------------------------------------------------------------------
-class Medium:
-    """A vehicle's effective wind ``w_eff = w - c'`` and its rate on the sample grid."""
-
-    def __init__(self, weff: ComplexArray, weffd: ComplexArray) -> None:
-        self.weff = weff
-        self.weffd = weffd
-
-    def air(
-        self, idx: NDArray[np.int64], zd: ComplexArray, zdd: ComplexArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(airspeed, heading, turn rate) of frame velocity/acceleration at sample ``idx``."""
-        va = zd - self.weff[idx]
-        aa = zdd - self.weffd[idx]
-        vr, vi = va.real, va.imag
-        v2 = vr * vr + vi * vi
-        w = (vr * aa.imag - vi * aa.real) / np.maximum(v2, 1e-300)
-        return np.sqrt(v2), np.arctan2(vi, vr), w
-
-
-class Limits:
-    """One vehicle's envelope limits, shrunk by :data:`GUARD`, for the sample checks."""
-
-    def __init__(self, env: Envelope, dt: float) -> None:
-        g1 = 1.0 - GUARD
-        self.vmin = env.v_min_mps * (1 + GUARD)
-        self.vmax = env.v_max_mps * g1
-        self.sm4 = (env.stall_margin * env.v_stall_mps) ** 4 * (1 + GUARD)
-        self.ig2 = 1.0 / env.g_mps2**2
-        self.gtan = env.g_mps2 * math.tan(env.bank_max_rad) * g1
-        self.rmin = env.r_min_m * (1 + GUARD)
-        self.dv = env.accel_max_mps2 * dt * g1
-        self.dw = env.turn_accel_max_rps2 * dt * g1
-        self.head = env.turn_accel_max_rps2 * dt * dt / 4.0 * (1.0 - 1e-6)
-        self.dt = dt
-
-    def ok(
-        self,
-        v: FloatArray,
-        psi: FloatArray,
-        w: FloatArray,
-        prev: tuple[float, float, float],
-        rates: bool = True,
-    ) -> bool:
-        """All samples admissible (``prev``: the (V, heading, omega) sample before them)."""
-        aw = np.abs(w)
-        p = v * aw
-        good = bool(np.all(v >= self.vmin) and np.all(v <= self.vmax))
-        good = good and bool(np.all(p <= self.gtan)) and bool(np.all(aw * self.rmin <= v))
-        if not good:
-            return False
-        v2 = v * v
-        if not np.all(v2 * v2 >= self.sm4 * (1.0 + p * p * self.ig2)):
-            return False
-        if not rates:
-            return True
-        vv = np.concatenate([[prev[0]], v])
-        ww = np.concatenate([[prev[2]], w])
-        hh = np.concatenate([[prev[1]], psi])
-        if np.any(np.abs(np.diff(vv)) > self.dv) or np.any(np.abs(np.diff(ww)) > self.dw):
-            return False
-        dh = np.remainder(np.diff(hh) + math.pi, 2.0 * math.pi) - math.pi
-        return bool(np.all(np.abs(dh - 0.5 * self.dt * (ww[1:] + ww[:-1])) <= self.head))
-
-
-# --------------------------------------------------------------------------------------------
-# contracts: a finite part (arrays) then a terminal circle (closed form, chunk-cached)
-# --------------------------------------------------------------------------------------------
-class Contract:
-    """An agent's committed future: samples ``k0 .. k_term-1`` given, the terminal circle after.
-
-    Every consumer (the owner recording its samples, other agents checking separation) reads
-    the same cached arrays, so what was checked is exactly what is flown.
-
-    Attributes:
-        k0: first sample index of the finite part.
-        k_term: first sample index on the terminal circle.
-        term: the terminal circle (frame).
-        kind: ``hold`` or ``slot``.
-        info: how the contract was made (for the plan's extras).
-    """
-
-    def __init__(
-        self,
-        k0: int,
-        z: ComplexArray,
-        zd: ComplexArray,
-        zdd: ComplexArray,
-        term: FrameCircle,
-        kind: str,
-        medium: Medium,
-        dt: float,
-        info: dict[str, Any],
-    ) -> None:
-        self.k0 = k0
-        self.k_term = k0 + z.size
-        self.term = term
-        self.kind = kind
-        self.info = info
-        self.dt = dt
-        self.medium = medium
-        idx = np.arange(k0, self.k_term)
-        self.z = z
-        self.v, self.psi, self.w = medium.air(idx, zd, zdd)
-        self._chunks: dict[int, tuple[ComplexArray, FloatArray, FloatArray, FloatArray]] = {}
-
-    def _chunk(self, c: int) -> tuple[ComplexArray, FloatArray, FloatArray, FloatArray]:
-        got = self._chunks.get(c)
-        if got is None:
-            idx = np.arange(c * CHUNK, (c + 1) * CHUNK)
-            z, zd, zdd = self.term.motion(idx * self.dt)
-            v, psi, w = self.medium.air(idx, zd, zdd)
-            got = (z, v, psi, w)
-            self._chunks[c] = got
-            if len(self._chunks) > 8:  # keep the cache small: old chunks are never read again
-                del self._chunks[min(self._chunks)]
-        return got
-
-    def block(self, ka: int, kb: int) -> tuple[ComplexArray, FloatArray, FloatArray, FloatArray]:
-        """(z, V, heading, omega) for samples ``ka .. kb-1`` (``ka >= k0``)."""
-        if ka < self.k0:
-            raise ValueError(f"sample {ka} precedes the contract (starts at {self.k0})")
-        parts: list[tuple[ComplexArray, FloatArray, FloatArray, FloatArray]] = []
-        if ka < self.k_term:
-            a, b = ka - self.k0, min(kb, self.k_term) - self.k0
-            parts.append((self.z[a:b], self.v[a:b], self.psi[a:b], self.w[a:b]))
-        k = max(ka, self.k_term)
-        while k < kb:
-            c = k // CHUNK
-            hi = min(kb, (c + 1) * CHUNK)
-            ch = self._chunk(c)
-            a, b = k - c * CHUNK, hi - c * CHUNK
-            parts.append((ch[0][a:b], ch[1][a:b], ch[2][a:b], ch[3][a:b]))
-            k = hi
-        if len(parts) == 1:
-            return parts[0]
-        return (
-            np.concatenate([p[0] for p in parts]),
-            np.concatenate([p[1] for p in parts]),
-            np.concatenate([p[2] for p in parts]),
-            np.concatenate([p[3] for p in parts]),
-        )
-
-    def positions(self, ka: int, kb: int) -> ComplexArray:
-        """Frame positions of samples ``ka .. kb-1``."""
-        return self.block(ka, kb)[0]
-
-    def positions_at(self, idx: NDArray[np.int64]) -> ComplexArray:
-        """Frame positions at arbitrary sample indices (all >= k0)."""
-        out = np.empty(idx.size, dtype=complex)
-        fin = idx < self.k_term
-        out[fin] = self.z[idx[fin] - self.k0]
-        if not fin.all():
-            out[~fin] = self.term.motion(idx[~fin] * self.dt)[0]
-        return out
-
-
-def separated(a: Contract, b: Contract, k_from: int, thr: float, d_sep: float) -> bool:
-    """True when contracts ``a`` and ``b`` keep ``d_sep`` from sample ``k_from`` on, forever."""
-    k_end = max(a.k_term, b.k_term) + 1
-    if k_end > k_from:
-        d = np.abs(a.positions(k_from, k_end) - b.positions(k_from, k_end))
-        if float(np.min(d)) < thr:
-            return False
-    return circle_clearance(a.term, b.term) >= d_sep * (1 + 1e-9) + 1e-6
-
-
-# --------------------------------------------------------------------------------------------
-# motion pieces
-# --------------------------------------------------------------------------------------------
-def _steps(x_s: float, dt: float) -> int:
-    return max(1, math.ceil(x_s / dt - 1e-9))
-
-
-def transition(
-    z0: complex,
-    u0: complex,
-    kappa0: float,
-    speed_to: float,
-    rate_to: float,
-    radius_to: float,
-    straight_s: float,
-    accel: float,
-    course_accel: float,
-    dt: float,
-) -> tuple[ComplexArray, ComplexArray, ComplexArray, FrameCircle]:
-    """From frame position ``z0`` and velocity ``u0`` (course rate ``kappa0``) at t = 0: ramp the
-    frame speed to ``speed_to`` and the course rate to 0 and then, after ``straight_s``, to
-    ``rate_to`` (smootherstep ramps, |ramp rates| ~ ``accel``, ``course_accel``); the holding
-    circle the end state lies on.  Returns (z, z', z'') for samples 0..n-1 and the circle."""
-    big_u0 = abs(u0)
-    chi0 = math.atan2(u0.imag, u0.real)
-    du = speed_to - big_u0
-    tu = _steps(1.875 * abs(du) / accel, dt) * dt if du else dt
-    ta = _steps(1.875 * abs(kappa0) / course_accel, dt) * dt if kappa0 else dt
-    tb = _steps(1.875 * abs(rate_to) / course_accel, dt) * dt
-    ts = round(straight_s / dt) * dt
-    n_end = round(max(tu, ta, ts + tb) / dt)
-
-    def prof(t: FloatArray) -> tuple[FloatArray, ...]:
-        su, sud, _, _ = smoother(t / tu)
-        sa, _, _, ia = smoother(t / ta)
-        sb, _, _, ib = smoother((t - ts) / tb)
-        u = big_u0 + du * su
-        ud = du * sud / tu
-        kap = kappa0 * (1.0 - sa) + rate_to * sb
-        chi = chi0 + kappa0 * (t - ta * ia) + rate_to * tb * ib
-        return u, ud, kap, chi
-
-    t = np.arange(n_end + 1) * dt
-    u, ud, kap, chi = prof(t)
-    rot = np.exp(1j * chi)
-    zd = u * rot
-    zdd = (ud + 1j * u * kap) * rot
-    tn = (np.arange(n_end)[:, None] + GL_X[None, :]) * dt
-    un, _, _, chin = prof(tn)
-    inc = dt * np.sum(GL_W[None, :] * un * np.exp(1j * chin), axis=1)
-    z = np.empty(n_end + 1, dtype=complex)
-    z[0] = z0
-    z[1:] = z0 + np.cumsum(inc)
-    sgn = 1.0 if rate_to > 0 else -1.0
-    ze = complex(z[-1])
-    ce = ze + 1j * sgn * radius_to * complex(rot[-1])
-    ang = math.atan2((ze - ce).imag, (ze - ce).real)
-    circle = FrameCircle(ce, radius_to, rate_to, ang - rate_to * float(t[-1]))
-    return z[:-1], zd[:-1], zdd[:-1], circle
-
-
-def _blend_rate(s: FloatArray, hold: FrameCircle, slot: FrameCircle) -> FloatArray:
-    """Angular rate of the blend at progress ``s`` (before the phase correction), rad/s: the
-    speed and radius are interpolated, so ``r * rate`` stays between the two speeds."""
-    sig = smoother(s)[0]
-    sgn = 1.0 if slot.rate > 0 else -1.0
-    return sgn * (hold.speed + sig * (slot.speed - hold.speed)) / (hold.r + sig * (slot.r - hold.r))
-
-
-def blend_psi(s: FloatArray, hold: FrameCircle, slot: FrameCircle) -> FloatArray:
-    """``Psi(s) = integral_0^s rate(x) dx`` at increasing ``s`` (``s[0] = 0``), by 8-point
-    Gauss-Legendre on each interval (the integrand is smooth)."""
-    a, b = s[:-1], s[1:]
-    nodes = a[:, None] + (b - a)[:, None] * GL_X[None, :]
-    inc = (b - a) * np.sum(GL_W[None, :] * _blend_rate(nodes, hold, slot), axis=1)
-    out = np.empty(s.size)
-    out[0] = 0.0
-    out[1:] = np.cumsum(inc)
-    return out
-
-
-def blend_mean_rate(hold: FrameCircle, slot: FrameCircle) -> float:
-    """``Psi(1)``: the blend's mean angular rate before the phase correction, rad/s."""
-    return float(blend_psi(np.linspace(0.0, 1.0, 17), hold, slot)[-1])
-
-
-def blend_motion(
-    t: FloatArray,
-    t0: float,
-    big_t: float,
-    hold: FrameCircle,
-    slot: FrameCircle,
-    e: float,
-    psi: FloatArray,
-) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
-    """The join blend from ``hold`` (at t0) to ``slot`` (at t0 + T): (z, z', z'').
-
-    ``c = c_h + s (c_o - c_h)``, ``r = r_h + s (R - r_h)``, speed ``U_h + s (U_o - U_h)``, angle
-    ``theta_h(t0) + T Psi + s E`` with ``s = sigma(tau / T)``, ``Psi`` (given at the samples,
-    :func:`blend_psi`) the integral of ``speed / r``, and ``E`` the phase correction that makes the
-    end the slot.  C2 at both ends (sigma' = sigma'' = 0 there)."""
-    tau = t - t0
-    sig, d1, d2, _ = smoother(tau / big_t)
-    sd = d1 / big_t
-    sdd = d2 / (big_t * big_t)
-    dr = slot.r - hold.r
-    du = slot.speed - hold.speed
-    sgn = 1.0 if slot.rate > 0 else -1.0
-    dc = slot.c - hold.c
-    c = hold.c + sig * dc
-    cd = sd * dc
-    cdd = sdd * dc
-    r = hold.r + sig * dr
-    rd = sd * dr
-    rdd = sdd * dr
-    u = hold.speed + sig * du
-    th = hold.phase + hold.rate * t0 + big_t * psi + sig * e
-    thd = sgn * u / r + sd * e
-    thdd = sgn * sd * (du * r - u * dr) / (r * r) + sdd * e
-    rot = np.exp(1j * th)
-    z = c + r * rot
-    zd = cd + (rd + 1j * r * thd) * rot
-    zdd = cdd + (rdd - r * thd * thd + 1j * (2.0 * rd * thd + r * thdd)) * rot
-    return z, zd, zdd
-
-
-def blend_phase_error(
-    t0: float, big_t: float, hold: FrameCircle, slot: FrameCircle, mean_rate: float
-) -> float:
-    """The phase correction E of a blend of duration T started at t0 (wrapped to [-pi, pi))."""
-    th_end = hold.phase + hold.rate * t0 + big_t * mean_rate
-    return float(wrap_pi(slot.phase + slot.rate * (t0 + big_t) - th_end))
-
-
-# --------------------------------------------------------------------------------------------
 # agents
 # --------------------------------------------------------------------------------------------
 class CircularAgent(Agent[OrbitClock]):
@@ -976,7 +612,7 @@ class CircularFormationProblem(Problem[OrbitClock]):
         env = self.setup.envelopes[i]
         dt = self.dt_s
         acc, cacc = STRAIGHT_RAMP * env.accel_max_mps2, STRAIGHT_RAMP * env.turn_accel_max_rps2
-        ta = _steps(1.875 * abs(hold.rate) / cacc, dt) * dt
+        ta = ceil_steps(1.875 * abs(hold.rate) / cacc, dt) * dt
         u = hold.speed
         rate = math.copysign(u / rho, hold.rate)
         _, _, _, circ = transition(0j, complex(u, 0.0), hold.rate, u, rate, rho, ta, acc, cacc, dt)
@@ -1033,7 +669,7 @@ class CircularFormationProblem(Problem[OrbitClock]):
                 k_a = k_e + zt.size
                 c1 = FrameCircle(c1.c, rho, c1.rate, c1.phase - c1.rate * k_e * dt)
                 # the speed change on the circle; the end circle's phase makes it exact (E = 0)
-                n_u = _steps(1.875 * abs(u_c - hold.speed) / cn.acc, dt)
+                n_u = ceil_steps(1.875 * abs(u_c - hold.speed) / cn.acc, dt)
                 c2 = FrameCircle(c1.c, rho, math.copysign(u_c / rho, hold.rate), 0.0)
                 psi = blend_psi(np.arange(n_u + 1) / n_u, c1, c2)
                 t0, big_t = k_a * dt, n_u * dt
@@ -1224,233 +860,12 @@ class CircularFormationProblem(Problem[OrbitClock]):
     def to_plan(
         self, result: RunResult[OrbitClock], planning: dict[str, Any] | None = None
     ) -> Plan:
-        """Ground tracks (frame position + centre), air heading, airspeed and turn rate."""
-        su = self.setup
+        """Ground tracks (frame position + centre), air heading, airspeed and turn rate
+        (:func:`output.circular_plan`)."""
         agents = [a for a in result.agents if isinstance(a, CircularAgent)]
-        ns = agents[0].count
-        t = np.arange(ns) * self.dt_s
-        cz = self.centre_z[:ns]
-        vehicles = []
-        for a in agents:
-            i = a.index
-            g = cz + a.z[:ns]
-            tr = Track(
-                t_s=t,
-                north_m=g.real.copy(),
-                east_m=g.imag.copy(),
-                up_m=np.full(ns, float(su.up_m[i])),
-                heading_rad=np.asarray(wrap_pi(a.psi[:ns])),
-                airspeed_mps=a.v[:ns].copy(),
-                turn_rate_rps=a.w[:ns].copy(),
-            )
-            vehicles.append(su.vehicle_plan(i, tr))
-        zs = np.stack([a.z[:ns] for a in agents])
-        if self.n > 1:
-            ii, jj = np.triu_indices(self.n, 1)
-            dmin = float(np.min(np.abs(zs[ii] - zs[jj])))
-        else:
-            dmin = math.inf
-        joined = [a.join_end is not None and a.join_end <= t[-1] + 1e-9 for a in agents]
-        stats: dict[str, Any] = dict(result.traffic.per_step())
-        stats.update(
-            steps=ns - 1,
-            fallback_steps=0,
-            candidates=1,
-            completed=bool(all(joined)),
-            vehicles_joined=int(sum(joined)),
-            join_attempts=int(sum(a.attempts for a in agents)),
-            contract_updates=int(sum(a.updates for a in agents)),
-            transits=int(sum(a.transits for a in agents)),
-        )
-        stats.update(planning or {})
-        circular = {
-            "type": "circular_formation",
-            "min_separation_m": self.d_sep,
-            "min_distance_m": dmin,
-            "holding": {"radius_m": self.holding_radius, "airspeed_mps": self.holding_speed},
-            "centre": {"north_m": cz.real.tolist(), "east_m": cz.imag.tolist()},
-            "orbits": [
-                {
-                    "radius_m": o.radius,
-                    "speed_mps": o.speed,
-                    "rate_rps": o.rate,
-                    "direction": o.direction,
-                    "phase0_rad": o.phase0,
-                    "members": {
-                        su.ids[i]: off for i, off in zip(o.members, o.offsets, strict=True)
-                    },
-                }
-                for o in su.orbits
-            ],
-            "vehicles": {
-                su.ids[a.index]: {
-                    "orbit": self.orbit_of[a.index],
-                    "join_start_t_s": a.join_start,
-                    "joined_t_s": a.join_end if joined[k] else None,
-                    "holding_centre_north_m": self.initial_contracts[a.index].term.c.real,
-                    "holding_centre_east_m": self.initial_contracts[a.index].term.c.imag,
-                }
-                for k, a in enumerate(agents)
-            },
-        }
-        extras: dict[str, Any] = {"circular": circular, "planning": stats}
-        w = su.wind
-        if not w.steady:
-            # time- or altitude-varying: `skyform verify` evaluates the field per sample
-            extras["wind"] = {
-                "north_mps": w.north_mps,
-                "east_mps": w.east_mps,
-                "variation": [list(v) for v in w.variation],
-                "gradient": None if w.gradient is None else list(w.gradient),
-            }
-        elif w.north_mps or w.east_mps:
-            extras["wind"] = {"north_mps": w.north_mps, "east_mps": w.east_mps}
-        return Plan(su.name, dict(su.origin), su.dt, vehicles, extras)
-
-
-# --------------------------------------------------------------------------------------------
-# building from a mission
-# --------------------------------------------------------------------------------------------
-def slot_phase_error(plan: Plan) -> dict[str, FloatArray]:
-    """Per vehicle: wrapped bearing error (rad) of its ground position from its slot's bearing
-    about the centre, from a circular plan's extras."""
-    circ = plan.extras["circular"]
-    cz = np.asarray(circ["centre"]["north_m"]) + 1j * np.asarray(circ["centre"]["east_m"])
-    out = {}
-    for o in circ["orbits"]:
-        for vid, off in o["members"].items():
-            v = next(x for x in plan.vehicles if x.id == vid)
-            tr = v.track
-            z = tr.north_m + 1j * tr.east_m - cz[: len(tr)]
-            want = o["phase0_rad"] + off + o["rate_rps"] * tr.t_s
-            out[vid] = np.asarray(wrap_pi(np.angle(z) - want))
-    return out
-
-
-def setup_from_spec(spec: MissionSpec) -> CircularSetup:
-    """MissionSpec (type ``circular_formation``, SI task dict) -> setup."""
-    task = spec.task
-    ids = [v.id for v in spec.vehicles]
-    index = {vid: i for i, vid in enumerate(ids)}
-    orbits = []
-    for o in task["orbits"]:
-        members = tuple(index[v] for v in o["vehicles"])
-        sgn = 1.0 if o.get("direction", "cw") == "cw" else -1.0
-        given = o.get("phases_rad")
-        if given:
-            offsets = tuple(float(given[v]) for v in o["vehicles"])
-        else:
-            m = len(members)
-            offsets = tuple(-sgn * 2.0 * math.pi * k / m for k in range(m))
-        speed = float(o["airspeed_mps"])
-        radius = float(o["radius_m"])
-        orbits.append(
-            OrbitSpec(
-                radius=radius,
-                speed=speed,
-                rate=sgn * speed / radius,
-                phase0=float(o.get("phase_rad", 0.0)),
-                members=members,
-                offsets=offsets,
-            )
-        )
-    c = task["centre"]
-    wps = tuple(complex(w["north_m"], w["east_m"]) for w in task.get("centre_waypoints") or [])
-    cspeed = float(task.get("centre_speed_mps") or 0.0)
-    blend = task.get("centre_blend_s")
-    centre = CentrePath(
-        complex(c["north_m"], c["east_m"]),
-        wps,
-        cspeed,
-        float(blend) if blend else max(30.0, 20.0 * cspeed),
-    )
-    hold = task.get("holding") or {}
-    vs = spec.vehicles
-    return CircularSetup(
-        **team_fields(spec),
-        initial=np.array(
-            [
-                [v.initial.north_m, v.initial.east_m, v.initial.heading_rad, v.initial.airspeed_mps]
-                for v in vs
-            ]
-        ),
-        dt=float(task["dt_s"]),
-        duration_max=float(task["duration_max_s"]),
-        settle_s=float(task.get("settle_s", 60.0)),
-        min_separation=float(task["min_separation_m"]),
-        centre=centre,
-        wind=WindField.from_spec(spec.wind),
-        orbits=tuple(orbits),
-        holding_speed=hold.get("airspeed_mps"),
-        holding_radius=hold.get("radius_m"),
-        join_max_s=float(task.get("join_time_max_s", 900.0)),
-    )
+        return output.circular_plan(self, agents, result, planning)
 
 
 def build_circular_formation(spec: MissionSpec) -> CircularFormationProblem:
     """MissionSpec (type ``circular_formation``) -> problem."""
     return CircularFormationProblem(setup_from_spec(spec))
-
-
-# --------------------------------------------------------------------------------------------
-# scaling workload (benchmarks/ and tests call it)
-# --------------------------------------------------------------------------------------------
-def ring_spec(
-    n: int,
-    per_orbit: int = 6,
-    airframe_name: str = "c172p",
-    dt_s: float = 0.1,
-    duration_s: float = 2400.0,
-    wind_east_mps: float = 0.0,
-) -> MissionSpec:
-    """``n`` identical airframes joining ``ceil(n / per_orbit)`` clockwise orbits (radii 900 m,
-    1200 m, ...) from a ring 1.5 km outside the outer orbit, evenly spaced, flying clockwise."""
-    from planner.core.airframes import airframe
-    from planner.core.spec import InitialState, VehicleSpec, WindSpec
-
-    af = airframe(airframe_name)
-    n_orb = math.ceil(n / per_orbit)
-    radii = [900.0 + 300.0 * o for o in range(n_orb)]
-    r0 = radii[-1] + 1500.0
-    vehicles = []
-    for k in range(n):
-        b = 2.0 * math.pi * k / n
-        vehicles.append(
-            VehicleSpec(
-                id=f"u{k}",
-                sysid=1 + k % 254,
-                airframe=airframe_name,
-                envelope=af.envelope,
-                initial=InitialState(
-                    r0 * math.cos(b), r0 * math.sin(b), 300.0, b + 0.5 * math.pi, af.cruise_mps
-                ),
-                link=f"udpout:127.0.0.1:{20000 + k}",
-            )
-        )
-    orbits = [
-        {
-            "radius_m": radii[o],
-            "airspeed_mps": af.cruise_mps,
-            "direction": "cw",
-            "phase_rad": 0.0,
-            "vehicles": [v.id for v in vehicles[o::n_orb]],
-            "phases_rad": None,
-        }
-        for o in range(n_orb)
-    ]
-    task = {
-        "type": "circular_formation",
-        "dt_s": dt_s,
-        "duration_max_s": duration_s,
-        "min_separation_m": 100.0,
-        "centre": {"north_m": 0.0, "east_m": 0.0},
-        "orbits": orbits,
-        "settle_s": 30.0,
-    }
-    return MissionSpec(
-        name=f"ring_{n}",
-        origin={"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 500.0},
-        vehicles=tuple(vehicles),
-        wind=WindSpec(0.0, wind_east_mps) if wind_east_mps else None,
-        task=task,
-    )
