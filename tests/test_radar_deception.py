@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,11 +11,21 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mission.verify.plan import verify_plan
 from planner.core.envelope import G0_MPS2, Envelope
+from planner.core.frames import wrap_pi
+from planner.core.plan import Plan
 from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
 from planner.engine.distributed import run
 from planner.engine.problem import InfeasibleStartError
-from planner.problems.radar_deception import problem as rd
+from planner.problems.radar_deception.agent import DeceptionAgent
+from planner.problems.radar_deception.lattice import OPTIONS, LocalBackup
+from planner.problems.radar_deception.phantom import Q_U, Q_V, PhantomModel, quant
+from planner.problems.radar_deception.problem import (
+    DeceptionResult,
+    RadarDeceptionProblem,
+    solve,
+)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -94,10 +105,23 @@ def seed_spec(**kw: float) -> MissionSpec:
     )
 
 
-def assert_feasible(res: rd.DeceptionResult) -> None:
-    """Zero violations (planner.core.envelope.admissibility), LOS residual, 0 < lam < 1."""
-    chk = rd.check_plan(res.plan)
-    assert chk["violations"] == 0, chk
+def assert_feasible(res: DeceptionResult) -> None:
+    """Compliant by the independent verifier ``skyform verify`` uses (mission.verify.plan: every
+    UAV and the phantom against its envelope, the plan's kinematic consistency, line of sight and
+    0 < lam < 1 for every UAV), LOS residual, 0 < lam < 1, climb rates."""
+    plan = res.plan
+    wn, we = res.problem.wind
+    if (wn, we) != (0.0, 0.0):
+        # the wind block `skyform plan` writes with the plan (planner.engine.registry)
+        plan = replace(plan, extras={**plan.extras, "wind": {"north_mps": wn, "east_mps": we}})
+    verdict = verify_plan(plan, "test_radar_deception")
+    assert verdict.ok, verdict.table()
+    kinds = [t.kind for t in verdict.tracks]
+    assert kinds.count("phantom") == 1 and kinds.count("vehicle") == len(plan.vehicles)
+    for t in verdict.tracks:
+        assert t.bad_samples == 0, verdict.table()
+        if t.kind == "vehicle":
+            assert {w.name for w in t.mission if not w.not_applied} >= {"los", "between"}
     ex = res.plan.extras
     assert ex["los_residual_rad"]["max"] < LOS_TOL_RAD
     for a in res.run.agents:
@@ -111,7 +135,7 @@ def assert_feasible(res: rd.DeceptionResult) -> None:
     assert ex["traffic"]["fallback_steps"] >= 0
 
 
-def plan_arrays(plan: rd.Plan) -> dict[str, np.ndarray]:
+def plan_arrays(plan: Plan) -> dict[str, np.ndarray]:
     d = plan.to_dict()
     out = {}
     for v in d["vehicles"]:
@@ -138,8 +162,8 @@ def test_example_reaches_goal_feasibly_and_converges(name: str) -> None:
     from mission.schema import load_mission
 
     spec = load_mission(EXAMPLES / name)
-    dist = rd.solve(spec, distributed=True)
-    cent = rd.solve(spec, distributed=False)
+    dist = solve(spec, distributed=True)
+    cent = solve(spec, distributed=False)
     for res in (dist, cent):
         assert_feasible(res)
         ex = res.plan.extras
@@ -197,7 +221,7 @@ def test_off_los_start_names_vehicle_and_miss() -> None:
         spec.name, spec.origin, (*spec.vehicles[:2], moved, spec.vehicles[3]), None, spec.task
     )
     with pytest.raises(InfeasibleStartError, match=r"vehicle v2: .* (2[0-5]\.\d+) m off"):
-        rd.RadarDeceptionProblem.from_spec(bad)
+        RadarDeceptionProblem.from_spec(bad)
 
 
 def test_start_beyond_phantom_or_wrong_speed_rejected() -> None:
@@ -215,7 +239,7 @@ def test_start_beyond_phantom_or_wrong_speed_rejected() -> None:
         v.link,
     )
     with pytest.raises(InfeasibleStartError, match="not between radar 0"):
-        rd.RadarDeceptionProblem.from_spec(
+        RadarDeceptionProblem.from_spec(
             MissionSpec("t", spec.origin, (beyond, *spec.vehicles[1:]), None, spec.task)
         )
     slow = VehicleSpec(
@@ -229,7 +253,7 @@ def test_start_beyond_phantom_or_wrong_speed_rejected() -> None:
         v.link,
     )
     with pytest.raises(InfeasibleStartError, match="initial airspeed 80"):
-        rd.RadarDeceptionProblem.from_spec(
+        RadarDeceptionProblem.from_spec(
             MissionSpec("t", spec.origin, (slow, *spec.vehicles[1:]), None, spec.task)
         )
     # lam * V outside the UAV band: no admissible backup
@@ -242,7 +266,7 @@ def test_start_beyond_phantom_or_wrong_speed_rejected() -> None:
         [94, 98, 103, 120],
     )
     with pytest.raises(InfeasibleStartError, match=r"vehicle v3: .*outside its envelope"):
-        rd.RadarDeceptionProblem.from_spec(fast)
+        RadarDeceptionProblem.from_spec(fast)
 
 
 # --- analytic kinematics and exact recursion -------------------------------------------------
@@ -252,7 +276,7 @@ def test_turn_rate_matches_numeric_differentiation() -> None:
     """The UAV's analytic next-sample speed/turn rate equal finite differences of the exact
     continuous trajectory p(t) = R + lam(t) (P(t) - R) over the step."""
     spec = seed_spec()
-    prob = rd.RadarDeceptionProblem.from_spec(spec)
+    prob = RadarDeceptionProblem.from_spec(spec)
     agents = prob.make_agents()
     x = prob.initial_shared()
     checked = 0
@@ -264,7 +288,7 @@ def test_turn_rate_matches_numeric_differentiation() -> None:
             for a in agents:
                 ev = a._eval
                 o = int(np.argmin(np.where(ev.ok[k], ev.opt_cost, np.inf)))
-                j = int(rd.OPTIONS[o])
+                j = int(OPTIONS[o])
                 w_num, v_num = _numeric_step(prob, a, x, cands[k], j)
                 assert ev.w[k, o] == pytest.approx(w_num, rel=1e-6, abs=1e-9)
                 assert ev.v[k, o] == pytest.approx(v_num, rel=1e-9)
@@ -278,8 +302,8 @@ def test_turn_rate_matches_numeric_differentiation() -> None:
 def _numeric_step(prob, agent, x, cand, j):
     """Speed and turn rate at the end of one step, by differentiating positions numerically."""
     dt = prob.dt_s
-    v1 = float(rd._quant(x.airspeed_mps + cand[0] * dt, rd.Q_V))
-    u1 = float(rd._quant(x.turn_rate_rps + cand[1] * dt, rd.Q_U))
+    v1 = float(quant(x.airspeed_mps + cand[0] * dt, Q_V))
+    u1 = float(quant(x.turn_rate_rps + cand[1] * dt, Q_U))
     a_v, j_u = (v1 - x.airspeed_mps) / dt, (u1 - x.turn_rate_rps) / dt
     l1, l2, l3 = agent.n1 * agent.q1, agent.n2 * agent.jerk * dt, j * agent.jerk
 
@@ -313,7 +337,7 @@ def _numeric_step(prob, agent, x, cand, j):
 def test_phantom_backup_tail_is_bit_exact_suffix() -> None:
     """The backup simulated from the next state is bit for bit the tail verified from this one
     (the floating-point form of the recursive-feasibility argument)."""
-    prob = rd.RadarDeceptionProblem.from_spec(seed_spec())
+    prob = RadarDeceptionProblem.from_spec(seed_spec())
     m = prob.model
     x = prob.initial_shared()
     for _ in range(12):  # get a turning state
@@ -324,9 +348,9 @@ def test_phantom_backup_tail_is_bit_exact_suffix() -> None:
     h = m.horizon_for(x, cands)
     r0 = m.rollout(x, cands, h)
     for k in range(cands.shape[0]):
-        x1 = rd.PhantomModel(prob.phantom_env, prob.dt_s).next_state(x, cands, k)
+        x1 = PhantomModel(prob.phantom_env, prob.dt_s).next_state(x, cands, k)
         b = prob.backup_control(x1)[None, :]
-        r1 = rd.PhantomModel(prob.phantom_env, prob.dt_s)._rollout(x1, b, h - 1)
+        r1 = PhantomModel(prob.phantom_env, prob.dt_s).simulate(x1, b, h - 1)
         for f in ("v", "u", "psi", "north", "east", "cpsi", "spsi"):
             assert np.array_equal(getattr(r0, f)[k, 1:], getattr(r1, f)[0]), (k, f)
         assert np.array_equal(r0.acc[k, 2:], r1.acc[0, 1:])
@@ -334,7 +358,7 @@ def test_phantom_backup_tail_is_bit_exact_suffix() -> None:
 
 @pytest.mark.parametrize("nmax", [1, 2, 3, 7])
 def test_local_backup_reaches_rest_from_every_even_state(nmax: int) -> None:
-    lb = rd.LocalBackup(nmax)
+    lb = LocalBackup(nmax)
     lengths = []
     for n1 in range(-300, 301):
         for n2 in range(-nmax, nmax + 1):
@@ -354,7 +378,7 @@ def test_local_backup_reaches_rest_from_every_even_state(nmax: int) -> None:
 
 def test_traffic_per_step() -> None:
     spec = seed_spec(duration=20.0)
-    res = run(rd.RadarDeceptionProblem.from_spec(spec))
+    res = run(RadarDeceptionProblem.from_spec(spec))
     assert res.traffic.steps == 40
     # per step: N replies (uint16 agent, uint16 K, one byte of mask for K <= 6 candidates) and
     # one decision (uint16 index, uint8 m, 2 float64 rates = 19 bytes) delivered to each agent
@@ -436,7 +460,7 @@ def missions(draw: st.DrawFn) -> MissionSpec:
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(missions())
 def test_random_missions_zero_violations(spec: MissionSpec) -> None:
-    res = rd.solve(spec, distributed=False)
+    res = solve(spec, distributed=False)
     assert_feasible(res)
     assert res.run.choices  # it planned
 
@@ -444,8 +468,8 @@ def test_random_missions_zero_violations(spec: MissionSpec) -> None:
 @settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(missions())
 def test_random_missions_distributed_equals_centralised(spec: MissionSpec) -> None:
-    a = plan_arrays(rd.solve(spec, distributed=True).plan)
-    b = plan_arrays(rd.solve(spec, distributed=False).plan)
+    a = plan_arrays(solve(spec, distributed=True).plan)
+    b = plan_arrays(solve(spec, distributed=False).plan)
     for k in a:
         assert np.array_equal(a[k], b[k]), k
 
@@ -522,16 +546,16 @@ def test_backup_admissible_when_one_lam_rate_quantum_exceeds_climb_limit(
     rejected at step 0 and the run died with "recursive feasibility broken".  lam' is monotone
     inside a step (its vertex -n2/j is an integer), so the samples bound it exactly."""
     spec = _climb_quantum_mission()
-    prob = rd.RadarDeceptionProblem.from_spec(spec)
+    prob = RadarDeceptionProblem.from_spec(spec)
     v2 = prob.make_agents()[2]
-    assert isinstance(v2, rd.DeceptionAgent)
+    assert isinstance(v2, DeceptionAgent)
     assert v2.q1 * (prob.phantom0.up_m - v2.radar[2]) > v2.env.climb_rate_max_mps  # the trap
-    res = rd.solve(spec, distributed=distributed)
+    res = solve(spec, distributed=distributed)
     assert_feasible(res)
     assert res.run.choices  # it planned
     # every committed lam' keeps the climb rate within the limit (samples bound the step)
     for a in res.run.agents:
-        assert isinstance(a, rd.DeceptionAgent)
+        assert isinstance(a, DeceptionAgent)
         du = abs(prob.phantom0.up_m - a.radar[2])
         lamd = np.array(a.samples)[:, 8]
         assert np.all(np.abs(lamd) * du <= a.env.climb_rate_max_mps)
@@ -549,7 +573,7 @@ def test_wind_makes_airspeed_air_relative() -> None:
         duration=60.0,
         wind=(12.0, -8.0),
     )
-    res = rd.solve(spec, distributed=False)
+    res = solve(spec, distributed=False)
     assert_feasible(res)
     for v in res.plan.vehicles:
         tr = v.track
@@ -560,6 +584,4 @@ def test_wind_makes_airspeed_air_relative() -> None:
         mid = 0.5 * (tr.airspeed_mps[1:] + tr.airspeed_mps[:-1])
         assert np.max(np.abs(air - mid)) < 0.05
         hd = np.arctan2(ge + 8.0, gn - 12.0)
-        assert (
-            np.max(np.abs(rd.wrap_pi(hd - 0.5 * (tr.heading_rad[1:] + tr.heading_rad[:-1])))) < 2e-3
-        )
+        assert np.max(np.abs(wrap_pi(hd - 0.5 * (tr.heading_rad[1:] + tr.heading_rad[:-1])))) < 2e-3
