@@ -8,10 +8,10 @@ shifted so that t = 0 is the bridge's ``plan_start`` mark (a STATUSTEXT the brid
 the log, never onto the wire) or, without one, the first record of the file.  Gaps in the
 position stream, missing ATTITUDE / VFR_HUD streams and clock resets are reported.
 
-:func:`formation_error` compares the flown pairwise distances with the planned ones (RMS over
-pairs, per time and overall); :func:`los_residual` gives, for radar-deception plans, the angle
-between radar -> vehicle and radar -> phantom for each vehicle.  :func:`restream` plays a log
-to a UDP peer (a ground station) at a chosen rate, frames as recorded (signatures included).
+:func:`tracks_by_id` keys the flown tracks by the plan's vehicle ids, for the track metrics
+(formation, altitude and line-of-sight error against the plan), which live with the other
+verifiers in :mod:`mission.verify.tracks`.  :func:`restream` plays a log to a UDP peer (a ground
+station) at a chosen rate, frames as recorded (signatures included).
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 import os
 import time
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -338,193 +337,7 @@ def _build(
     ), notes
 
 
-# --- comparison with the plan --------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class FormationError:
-    """Flown vs planned pairwise distances.
-
-    Attributes:
-        t_s: common times (plan time), s.
-        rms_m: per time, RMS over vehicle pairs of (flown - planned distance), m.
-        rms_total_m: RMS over all pairs and times, m.
-        max_abs_m: largest |flown - planned| of any pair at any time, m.
-        pairs: the (id, id) pairs compared.
-    """
-
-    t_s: F
-    rms_m: F
-    rms_total_m: float
-    max_abs_m: float
-    pairs: tuple[tuple[str, str], ...]
-
-
-def _interp(tr: Track, t: F) -> F:
-    return np.stack(
-        [
-            np.interp(t, tr.t_s, tr.north_m),
-            np.interp(t, tr.t_s, tr.east_m),
-            np.interp(t, tr.t_s, tr.up_m),
-        ],
-        axis=1,
-    )
-
-
-def _common_times(plan: Plan, flown: Mapping[str, Track], dt_s: float | None) -> F:
-    lo = -math.inf
-    hi = math.inf
-    for vp in plan.vehicles:
-        if vp.id in flown and len(flown[vp.id]):
-            f = flown[vp.id]
-            lo = max(lo, vp.track.t_s[0], f.t_s[0])
-            hi = min(hi, vp.track.t_s[-1], f.t_s[-1])
-    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
-        return np.zeros(0)
-    step = dt_s or plan.dt_s
-    return np.arange(lo, hi + 1e-9, step)
-
-
-def formation_error(
-    plan: Plan,
-    flown: Mapping[str, Track],
-    dt_s: float | None = None,
-    lost_at_s: Mapping[str, float] | None = None,
-) -> FormationError:
-    """Pairwise-distance error of the flown tracks against the plan (vehicles in both).
-
-    ``lost_at_s``: plan time at which a vehicle left the formation (a failsafe loss); its pairs
-    count only before it (a loitering vehicle is not a formation error of the others).
-    """
-    lost = dict(lost_at_s or {})
-    ids = [vp.id for vp in plan.vehicles if vp.id in flown and len(flown[vp.id])]
-    t = _common_times(plan, {i: flown[i] for i in ids if i not in lost}, dt_s)
-    if t.size == 0:
-        t = _common_times(plan, flown, dt_s)
-    pairs = tuple((a, b) for i, a in enumerate(ids) for b in ids[i + 1 :])
-    if not pairs or t.size == 0:
-        return FormationError(t, np.zeros(t.size), math.nan, math.nan, pairs)
-    planned = {vp.id: _interp(vp.track, t) for vp in plan.vehicles if vp.id in ids}
-    got = {i: _interp(flown[i], t) for i in ids}
-    rows = []
-    for a, b in pairs:
-        e = np.linalg.norm(got[a] - got[b], axis=1) - np.linalg.norm(
-            planned[a] - planned[b], axis=1
-        )
-        # outside a vehicle's flown span (or after its loss) its pairs do not count
-        for v in (a, b):
-            fa = flown[v].t_s
-            e[(t < fa[0]) | (t > fa[-1]) | (t >= lost.get(v, math.inf))] = math.nan
-        rows.append(e)
-    err = np.stack(rows)
-    if not np.isfinite(err).any():
-        return FormationError(t, np.zeros(t.size), math.nan, math.nan, pairs)
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # times where no pair counts
-        rms_t = np.sqrt(np.nanmean(err**2, axis=0))
-    rms_t = np.nan_to_num(rms_t)
-    return FormationError(
-        t, rms_t, float(np.sqrt(np.nanmean(err**2))), float(np.nanmax(np.abs(err))), pairs
-    )
-
-
-@dataclass(frozen=True)
-class AltitudeError:
-    """One vehicle's flown altitude against its plan.
-
-    Attributes:
-        rms_m: RMS of flown - planned over the flight, m.
-        max_abs_m: largest |flown - planned|, m.
-        level_max_abs_m: largest |flown - planned| where the plan has been level for at least
-            ``settle_s`` (the altitude "reached": after each climb or descent), m; nan when the
-            plan is never level that long.
-        level_samples: samples counted in ``level_max_abs_m``.
-    """
-
-    rms_m: float
-    max_abs_m: float
-    level_max_abs_m: float
-    level_samples: int
-
-
-def altitude_error(
-    planned: Track, flown: Track, settle_s: float = 10.0, until_s: float = math.inf
-) -> AltitudeError | None:
-    """Flown vs planned altitude at the flown samples inside the plan (before ``until_s``);
-    None when they do not overlap."""
-    tf = flown.t_s
-    keep = (tf >= planned.t_s[0]) & (tf <= min(planned.t_s[-1], until_s))
-    if not np.any(keep):
-        return None
-    t = tf[keep]
-    err = flown.up_m[keep] - np.interp(t, planned.t_s, planned.up_m)
-    # time since the plan last changed altitude (0.05 m per step counts as level)
-    tp, up = planned.t_s, planned.up_m
-    moving = np.zeros(tp.size, dtype=bool)
-    moving[1:] = np.abs(np.diff(up)) > 0.05
-    last_move = np.where(moving, tp, -math.inf)
-    last_move = np.maximum.accumulate(last_move)
-    since = t - np.interp(t, tp, last_move, left=-math.inf)
-    level = since >= settle_s
-    lvl = float(np.max(np.abs(err[level]))) if np.any(level) else math.nan
-    return AltitudeError(
-        float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err))), lvl, int(np.sum(level))
-    )
-
-
-@dataclass(frozen=True)
-class LosResidual:
-    """Radar deception: angle between radar -> vehicle and radar -> phantom.
-
-    Attributes:
-        t_s: common times, s.
-        angle_rad: {vehicle id: residual angle per time, rad}.
-        rms_rad: RMS over vehicles and times, rad.
-        max_rad: largest residual, rad.
-    """
-
-    t_s: F
-    angle_rad: dict[str, F]
-    rms_rad: float
-    max_rad: float
-
-
-def los_residual(
-    plan: Plan,
-    flown: Mapping[str, Track],
-    dt_s: float | None = None,
-) -> LosResidual | None:
-    """Line-of-sight residuals when the plan has a phantom and one radar per vehicle."""
-    ph = plan.extras.get("phantom")
-    radars = plan.extras.get("radars")
-    if (
-        not isinstance(ph, dict)
-        or not isinstance(radars, list)
-        or len(radars) != len(plan.vehicles)
-    ):
-        return None
-    try:
-        phantom = Track.from_dict(ph)
-    except (KeyError, TypeError, ValueError):
-        return None
-    t = _common_times(plan, flown, dt_s)
-    t = t[(t >= phantom.t_s[0]) & (t <= phantom.t_s[-1])] if t.size else t
-    p = _interp(phantom, t)
-    out: dict[str, F] = {}
-    for vp, rd in zip(plan.vehicles, radars, strict=True):
-        if vp.id not in flown or not len(flown[vp.id]):
-            continue
-        r = np.array([float(rd["north_m"]), float(rd["east_m"]), float(rd.get("up_m", 0.0))])
-        a = _interp(flown[vp.id], t) - r
-        b = p - r
-        cos = np.sum(a * b, axis=1) / np.maximum(
-            np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-9
-        )
-        out[vp.id] = np.arccos(np.clip(cos, -1.0, 1.0))
-    if not out or t.size == 0:
-        return LosResidual(t, out, math.nan, math.nan)
-    allv = np.concatenate(list(out.values()))
-    return LosResidual(t, out, float(np.sqrt(np.mean(allv**2))), float(np.max(allv)))
+# --- tracks by plan id ---------------------------------------------------------------------
 
 
 def tracks_by_id(plan: Plan | None, flight: Flight) -> dict[str, Track]:

@@ -10,9 +10,9 @@ Built from a :class:`mission.flight.FlightRecord`:
   turn-rate setpoints actually sent to each vehicle (the profile's hold before guidance
   included);
 * formation error: flown minus planned pairwise distance, RMS over pairs, per time and overall
-  (:func:`autopilot_bridge.replay.formation_error`), and for radar deception the line-of-sight
+  (:func:`mission.verify.tracks.formation_error`), and for radar deception the line-of-sight
   residual angle radar -> vehicle vs radar -> phantom
-  (:func:`autopilot_bridge.replay.los_residual`);
+  (:func:`mission.verify.tracks.los_residual`);
 * tracking: the trackers' along/cross-track errors, altitude error against the plan, the
   bridge's per-vehicle counters and failsafe events.
 
@@ -36,6 +36,7 @@ from mission.atomic import write_bytes, write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION
 from mission.flight import FlightRecord
 from mission.verify.flown import ComplianceLimits, FlownSeries, verify_flight
+from mission.verify.tracks import formation_error, los_residual
 from planner.core.envelope import Envelope, admissibility
 from planner.core.plan import Plan, Track
 
@@ -107,9 +108,9 @@ class FlightReport:
     Attributes:
         record: the flight.
         vehicles: per-vehicle results, in plan order.
-        formation: :class:`autopilot_bridge.replay.FormationError` (None for one vehicle).
+        formation: :class:`mission.verify.tracks.FormationError` (None for one vehicle).
         formation_settled_rms_m: the RMS from ``SETTLE_S`` after guidance began, m.
-        los: :class:`autopilot_bridge.replay.LosResidual` for radar deception, else None.
+        los: :class:`mission.verify.tracks.LosResidual` for radar deception, else None.
         flown: vehicle id -> flown :class:`Track`.
     """
 
@@ -324,7 +325,6 @@ def _setpoint_check(env: Envelope, cmd: dict[str, np.ndarray]) -> tuple[bool, in
 
 def build_report(record: FlightRecord) -> FlightReport:
     """Judge a flight (see the module docstring)."""
-    from autopilot_bridge.replay import formation_error, los_residual
 
     plan = record.plan
     flown = {vid: record.flown_track(vid) for vid, st in record.flown.items() if len(st) >= 2}

@@ -16,8 +16,9 @@ from _bridge_sitl import fly_for, flying, mission
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from autopilot_bridge.bridge import setpoints_from_plan
-from autopilot_bridge.replay import formation_error, load_flight, tracks_by_id
+from autopilot_bridge.replay import load_flight, tracks_by_id
 from mission.planfile import write_plan
+from mission.verify.tracks import formation_error
 from planner.core.plan import Plan, Track, VehiclePlan
 
 W = math.radians(3.0)

@@ -27,19 +27,12 @@ from typing import Any
 
 import numpy as np
 
-from autopilot_bridge.replay import (
-    Flight,
-    altitude_error,
-    formation_error,
-    load_flight,
-    los_residual,
-    restream,
-    tracks_by_id,
-)
+from autopilot_bridge.replay import Flight, load_flight, restream, tracks_by_id
 from autopilot_bridge.tlog import TlogError
 from mission.atomic import write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION, InputError, Problem
 from mission.verify.flown import ComplianceLimits, FlownSeries, verify_flight
+from mission.verify.tracks import altitude_error, formation_error, los_residual
 from planner.core.plan import Plan
 
 

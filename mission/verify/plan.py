@@ -72,6 +72,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mission.errors import InputError, Problem
+from mission.verify.tracks import line_of_sight
+from mission.verify.tracks import shared_samples as _common  # the rows' name for it
 from planner.core.envelope import Envelope
 from planner.core.plan import TRACK_ARRAYS, Plan, Track
 
@@ -554,34 +556,6 @@ def _residual_row(
         residual=math.nan if as_margin else float(r[i]),
         first_t_s=first,
     )
-
-
-def _common(
-    t1: FloatArray, t2: FloatArray
-) -> tuple[FloatArray, NDArray[np.intp], NDArray[np.intp]]:
-    """Sample times two tracks share, and their indices in each."""
-    if t1.shape == t2.shape and np.array_equal(t1, t2):
-        idx = np.arange(t1.size)
-        return t1, idx, idx
-    common, i1, i2 = np.intersect1d(t1, t2, return_indices=True)
-    return common, i1, i2
-
-
-def line_of_sight(
-    radar_neu: tuple[float, float, float], track: Track, phantom: Track
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(times, LOS angle in rad, fraction lam of the radar->phantom distance) of a vehicle.
-
-    The vehicle deceives its radar only on the segment from the radar to the phantom:
-    angle(radar->vehicle, radar->phantom) = 0 and 0 < lam < 1 (lam = r/R along the line).
-    """
-    t, iv, ip = _common(track.t_s, phantom.t_s)
-    rad = np.asarray(radar_neu, dtype=float)
-    r = np.stack([track.north_m[iv], track.east_m[iv], track.up_m[iv]], 1) - rad
-    q = np.stack([phantom.north_m[ip], phantom.east_m[ip], phantom.up_m[ip]], 1) - rad
-    cross = np.linalg.norm(np.cross(r, q), axis=1)
-    dot = np.einsum("ij,ij->i", r, q)
-    return t, np.arctan2(cross, dot), dot / np.einsum("ij,ij->i", q, q)
 
 
 def _radar_rows(plan: Plan, phantom: Track | None) -> dict[str, list[Worst]]:
