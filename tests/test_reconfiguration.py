@@ -13,7 +13,7 @@ from mission.schema import load_mission
 from planner.core.virtual_structure import BLEND_D1_MAX, BLEND_D2_MAX, blend
 from planner.engine.centralised import run_centralised
 from planner.engine.registry import build_problem, plan_mission
-from planner.problems.reconfiguration.problem import (
+from planner.problems.reconfiguration.shapes import (
     ShapeChangeError,
     plan_phases,
     segment_min_distance,

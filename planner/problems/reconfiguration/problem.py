@@ -2,21 +2,22 @@
 
 Design: the slots move along a **shared progress variable** ``s`` (one per shape change):
 ``o_i(s) = o_i^from + sigma(s) (o_i^to - o_i^from)`` with the C2 quintic blend ``sigma`` of
-:func:`planner.core.virtual_structure.blend`.  ``s'' = C`` is a third shared control, held constant
-over a step like the structure's rates; its backup ramps ``s'`` to zero (the shape freezes),
-so the recursive-feasibility argument of :mod:`planner.problems.rigid_formation.problem` covers
-shape changes
-too (the frozen shape is a rigid structure flying straight).
+:func:`planner.core.virtual_structure.blend`.  ``s'' = C`` is a third shared control, held
+constant over a step like the structure's rates; its backup ramps ``s'`` to zero (the shape
+freezes), so the recursive-feasibility argument of :mod:`planner.problems.rigid_formation.problem`
+covers shape changes too (the frozen shape is a rigid structure flying straight).
 
 Separation: every member moves on the straight segment between its two slots and ``sigma`` is
 monotone (``s' >= 0``), so the distance of two members during a change is the distance of a
 point on a segment to the origin: its minimum is computed **exactly** at planning time.  If the
 direct change would bring two vehicles closer than the minimum separation, the change is
 sequenced through an intermediate shape (forward offsets first, or right offsets first), else
-through the always-safe lane sequence of :func:`_lane_sequence` (spread forward, move into
+through the always-safe lane sequence of
+:func:`planner.problems.reconfiguration.shapes.lane_sequence` (spread forward, move into
 lanes, reorder, move out, contract); a shape that itself violates the minimum raises
-:class:`ShapeChangeError` naming the pair.  The minimum is the
-task's ``min_separation_m`` when given, else half the smallest slot spacing of all shapes.
+:class:`~planner.problems.reconfiguration.shapes.ShapeChangeError` naming the pair.  The
+minimum is the task's ``min_separation_m`` when given, else half the smallest slot spacing of
+all shapes.
 
 Shape changes run one at a time, in order: the change to shape ``q`` starts once the waypoint
 before ``shapes[q].from_waypoint`` is reached and the previous change has completed.
@@ -27,116 +28,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from planner.core.spec import MissionSpec
+from planner.problems.reconfiguration.shapes import plan_phases
 from planner.problems.rigid_formation.problem import FormationProblem
 from planner.problems.rigid_formation.setup import min_spacing, setup_from_spec, slots_array
-
-FloatArray = NDArray[np.float64]
-
-
-class ShapeChangeError(ValueError):
-    """A shape (or a change between shapes) would bring two vehicles too close."""
-
-
-def segment_min_distance(p: FloatArray, q: FloatArray) -> tuple[float, int, int]:
-    """Smallest distance between any two members while all move linearly (same blend) from
-    slots ``p`` (N, 2) to ``q`` (N, 2); returns (distance, i, j) of the closest pair."""
-    n = p.shape[0]
-    if n < 2:
-        return float("inf"), -1, -1
-    i, j = np.triu_indices(n, 1)
-    d0 = p[i] - p[j]
-    e = (q[i] - q[j]) - d0
-    ee = np.einsum("ij,ij->i", e, e)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam = np.where(ee > 0, -np.einsum("ij,ij->i", d0, e) / ee, 0.0)
-    lam = np.clip(lam, 0.0, 1.0)
-    d = np.hypot(*(d0 + lam[:, None] * e).T)
-    k = int(np.argmin(d))
-    return float(d[k]), int(i[k]), int(j[k])
-
-
-def _lane_sequence(p: FloatArray, q: FloatArray, min_sep: float) -> list[FloatArray]:
-    """Intermediate shapes that change ``p`` into ``q`` without any pair closer than ``min_sep``.
-
-    1. spread the forward offsets to ranks * D keeping their order (D >= every forward
-       difference, so no forward gap ever shrinks); 2. with every pair now >= D apart forward,
-       move sideways into distinct lanes ``min_sep`` apart; 3. in lanes, reorder forward to
-       ``q``'s ranks; 4. sideways to ``q``'s right offsets; 5. (the final phase) the forward
-       offsets contract to ``q``'s, order kept.  Each phase is safe by construction.
-    """
-    n = p.shape[0]
-    span = max(float(np.ptp(p[:, 0])), float(np.ptp(q[:, 0])), min_sep)
-    d = span * (1.0 + 1e-9)
-
-    def ranks(x: FloatArray, tie: FloatArray) -> FloatArray:
-        order = np.lexsort((tie, x))
-        r = np.empty(n)
-        r[order] = np.arange(n)
-        return (r - 0.5 * (n - 1)) * d
-
-    a_p = ranks(p[:, 0], p[:, 1]) + float(np.mean(p[:, 0]))
-    a_q = ranks(q[:, 0], q[:, 1]) + float(np.mean(q[:, 0]))
-    order = np.argsort(q[:, 1], kind="stable")
-    lanes = np.empty(n)
-    lanes[order] = (np.arange(n) - 0.5 * (n - 1)) * min_sep * (1.0 + 1e-9)
-    return [
-        np.stack([a_p, p[:, 1]], 1),
-        np.stack([a_p, lanes], 1),
-        np.stack([a_q, lanes], 1),
-        np.stack([a_q, q[:, 1]], 1),
-    ]
-
-
-def plan_phases(
-    shapes: list[FloatArray], ids: list[str], min_sep: float
-) -> tuple[list[FloatArray], list[int]]:
-    """Phase shapes (mission shapes plus any intermediate ones) and each shape's phase index.
-
-    Raises:
-        ShapeChangeError: a shape, or every sequence of a change, violates ``min_sep``.
-    """
-    for q, sh in enumerate(shapes):
-        d, i, j = segment_min_distance(sh, sh)
-        if d < min_sep:
-            raise ShapeChangeError(
-                f"shapes[{q}]: vehicles {ids[i]!r} and {ids[j]!r} are {d:.3g} m apart, below "
-                f"the minimum separation {min_sep:.3g} m"
-            )
-    phases = [shapes[0]]
-    index = [0]
-    for q in range(1, len(shapes)):
-        p, r = shapes[q - 1], shapes[q]
-        d, i, j = segment_min_distance(p, r)
-        if d >= min_sep:
-            phases.append(r)
-        else:
-            done = False
-            for mid in (np.stack([r[:, 0], p[:, 1]], 1), np.stack([p[:, 0], r[:, 1]], 1)):
-                d1 = segment_min_distance(p, mid)[0]
-                d2 = segment_min_distance(mid, r)[0]
-                if min(d1, d2) >= min_sep:
-                    phases += [mid, r]
-                    done = True
-                    break
-            if not done:
-                seq = _lane_sequence(p, r, min_sep)
-                if all(
-                    segment_min_distance(x, y)[0] >= min_sep
-                    for x, y in zip([p, *seq], [*seq, r], strict=True)
-                ):
-                    phases += [*seq, r]
-                    done = True
-            if not done:  # cannot happen for shapes that respect min_sep (kept as a guard)
-                raise ShapeChangeError(
-                    f"shapes[{q}]: changing from shapes[{q - 1}] brings vehicles {ids[i]!r} and "
-                    f"{ids[j]!r} to {d:.3g} m (minimum separation {min_sep:.3g} m), and no "
-                    "forward-first or right-first sequence avoids it"
-                )
-        index.append(len(phases) - 1)
-    return phases, index
 
 
 def build_reconfiguration(spec: MissionSpec) -> FormationProblem:
