@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -11,10 +12,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mission.schema import load_mission
+from planner.core.airframes import airframe
 from planner.core.plan import TRACK_ARRAYS
+from planner.engine import _template
 from planner.engine.centralised import run_centralised
 from planner.engine.distributed import run
-from planner.engine.problem import AgentReply, Problem
+from planner.engine.problem import Agent, AgentReply, InfeasibleStartError, Problem
 from planner.engine.registry import build_problem
 from planner.engine.transport import Decision, InProcessTransport
 from planner.problems.rigid_formation.problem import FormationProblem
@@ -137,8 +140,6 @@ class _Broken(Problem[int]):
         return 0
 
     def make_agents(self):
-        from planner.engine.problem import Agent
-
         class A(Agent[int]):
             index = 0
 
@@ -189,3 +190,70 @@ def test_plan_arrays_are_the_checked_values(name):
         for i, v in enumerate(plan.vehicles):
             assert v.track.airspeed_mps[k] == vi[i, 0, 0]
             assert v.track.turn_rate_rps[k] == w[i, 0, 0]
+
+
+# --- the template problem (planner/engine/_template.py) -------------------------------------
+
+
+def _template_setup(v0: float = 40.0) -> _template.TemplateSetup:
+    """Two c172p and one whose speed band ends below the goal: a mixed fleet whose vote is
+    real (the goal, 54 m/s, is inside the others' band)."""
+    env = airframe("c172p").envelope
+    capped = replace(env, v_max_mps=50.0)
+    return _template.TemplateSetup(
+        name="template",
+        origin={"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 500.0},
+        ids=("a", "b", "c"),
+        sysids=(1, 2, 3),
+        airframes=("c172p", "c172p", "c172p"),
+        envelopes=(env, env, capped),
+        up_m=np.full(3, 300.0),
+        east_m=np.array([-40.0, 0.0, 40.0]),
+        v0_mps=v0,
+        v_goal_mps=54.0,
+        accel_mps2=0.8 * env.accel_max_mps2,
+        dt_s=0.5,
+        steps=80,
+    )
+
+
+def test_template_states_exactly_the_abstract_methods():
+    """The template cannot drift from the contract: what it calls required is what the ABCs
+    declare abstract, and it implements every one of them (plus to_plan, which the registry
+    needs) in its own classes."""
+    assert _template.REQUIRED_PROBLEM_METHODS == Problem.__abstractmethods__
+    assert _template.REQUIRED_AGENT_METHODS == Agent.__abstractmethods__
+    for name in _template.REQUIRED_PROBLEM_METHODS | {"to_plan"}:
+        assert name in vars(_template.TemplateProblem), name
+    for name in _template.REQUIRED_AGENT_METHODS:
+        assert name in vars(_template.TemplateAgent), name
+    assert not _template.TemplateProblem.__abstractmethods__
+    assert not _template.TemplateAgent.__abstractmethods__
+
+
+def test_template_plans_through_both_engines_and_verifies():
+    """The template runs: identical plans from both engines, the goal reached, the slow vehicle
+    really vetoed the faster candidates, every sample admissible and the plan consistent."""
+    from mission.verify.plan import verify_plan
+
+    p1 = _template.TemplateProblem(_template_setup())
+    r1 = run(p1, InProcessTransport())
+    p2 = _template.TemplateProblem(_template_setup())
+    r2 = run_centralised(p2)
+    assert r1.choices == r2.choices
+    plan1, plan2 = p1.to_plan(r1), p2.to_plan(r2)
+    _same_plans(plan1, plan2)
+    # the vote mattered: vehicle c's band stopped the team below the goal, at its edge
+    dv = p1.setup.accel_mps2 * p1.dt_s
+    v_end = r1.shared[-1].v_mps
+    assert 50.0 - dv < v_end <= 50.0
+    assert max(s.v_mps for s in r1.shared) <= 50.0
+    verdict = verify_plan(plan1)
+    assert verdict.ok, verdict.table()
+    assert all(t.bad_samples == 0 for t in verdict.tracks)
+
+
+def test_template_refuses_an_infeasible_start():
+    env = airframe("c172p").envelope
+    with pytest.raises(InfeasibleStartError, match="'a': start airspeed"):
+        _template.TemplateProblem(_template_setup(v0=env.v_max_mps + 1.0))

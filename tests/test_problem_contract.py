@@ -1,9 +1,12 @@
-"""Contract tests over every registered problem (planner/engine/problem.py's promises).
+"""Contract tests over the whole registry (planner/engine/problem.py's promises).
 
-For each mission type in planner.engine.registry.BUILDERS, on its bundled example: the distributed
-engine (agents + transport) and the centralised one give the same choices; the feasibility
-control (row 0) is never rejected; every agent reply and decision survives its wire encoding;
-and every sample committed so far is admissible.
+For each mission type in planner.engine.registry.BUILDERS, leader-follower included, on its
+bundled example: the builder returns one of the contract's shapes; the problem the engine votes
+on (a closed-loop planner's reference problem) gives the same choices through the distributed
+engine (agents + transport) and the centralised one, and its feasibility control (row 0) is never
+rejected; the whole plan is identical from both engines, and every sample of it is admissible and
+consistent (``skyform verify``'s checks).  Every agent reply and decision survives its wire
+encoding.
 """
 
 from __future__ import annotations
@@ -14,10 +17,12 @@ import numpy as np
 import pytest
 
 from mission.schema import load_mission
+from mission.verify.plan import verify_plan
+from planner.core.plan import TRACK_ARRAYS
 from planner.engine.centralised import run_centralised
 from planner.engine.distributed import run
-from planner.engine.problem import AgentReply
-from planner.engine.registry import BUILDERS, build_problem
+from planner.engine.problem import AgentReply, ClosedLoopPlanner, Problem
+from planner.engine.registry import BUILDERS, build_problem, plan_mission
 from planner.engine.transport import Decision, InProcessTransport
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -35,15 +40,58 @@ def _examples_by_type() -> dict[str, Path]:
 BY_TYPE = _examples_by_type()
 
 
+def _engine_problem(spec) -> Problem:
+    """The problem the engine votes on: the built one, or a closed-loop planner's reference."""
+    built = build_problem(spec)
+    return built.reference() if isinstance(built, ClosedLoopPlanner) else built
+
+
 def test_every_registered_problem_has_an_example() -> None:
     assert set(BUILDERS) <= set(BY_TYPE), set(BUILDERS) - set(BY_TYPE)
+
+
+def test_leader_follower_is_registered() -> None:
+    """The registry is the whole list: no mission type is planned outside it."""
+    assert "leader_follower" in BUILDERS
+
+
+@pytest.mark.parametrize("kind", sorted(BUILDERS))
+def test_builder_returns_a_shape_of_the_contract(kind: str) -> None:
+    built = build_problem(load_mission(BY_TYPE[kind]))
+    assert isinstance(built, Problem | ClosedLoopPlanner), type(built)
+    # a Problem the registry plans must build its plan itself (the base raises)
+    assert type(built).to_plan is not Problem.to_plan
+
+
+@pytest.mark.parametrize("kind", sorted(BUILDERS))
+def test_plans_its_example_identically_from_both_engines_every_sample_admissible(
+    kind: str,
+) -> None:
+    spec = load_mission(BY_TYPE[kind])
+    dist = plan_mission(spec, distributed=True)
+    cent = plan_mission(spec, distributed=False)
+    assert [v.id for v in dist.vehicles] == [v.id for v in spec.vehicles]
+    for a, b in zip(dist.vehicles, cent.vehicles, strict=True):
+        for k in TRACK_ARRAYS:
+            assert np.array_equal(getattr(a.track, k), getattr(b.track, k)), (a.id, k)
+    # everything else identical too, but the statistics that say how it was run
+    how = ("planning", "traffic")
+    same = {k: v for k, v in dist.extras.items() if k not in how}
+    assert same == {k: v for k, v in cent.extras.items() if k not in how}
+    assert dist.extras["planning"]["mode"] == "distributed"
+    assert cent.extras["planning"]["mode"] == "centralised"
+    for plan in (dist, cent):
+        verdict = verify_plan(plan)
+        assert verdict.ok, verdict.table()
+        assert all(t.bad_samples == 0 for t in verdict.tracks)
+        assert all(t.samples > 1 for t in verdict.tracks)
 
 
 @pytest.mark.parametrize("kind", sorted(BUILDERS))
 def test_distributed_equals_centralised_and_backup_survives(kind: str) -> None:
     spec = load_mission(BY_TYPE[kind])
-    dist = run(build_problem(spec), InProcessTransport(), max_steps=STEPS)
-    cent = run_centralised(build_problem(spec), max_steps=STEPS)
+    dist = run(_engine_problem(spec), InProcessTransport(), max_steps=STEPS)
+    cent = run_centralised(_engine_problem(spec), max_steps=STEPS)
     assert dist.choices == cent.choices
     assert len(dist.choices) > 0
     # messages: one reply per agent and one decision per agent, every step
@@ -55,7 +103,7 @@ def test_distributed_equals_centralised_and_backup_survives(kind: str) -> None:
 def test_row_zero_is_always_accepted(kind: str) -> None:
     """Recursive feasibility, observed: every agent accepts the backup law at every step."""
     spec = load_mission(BY_TYPE[kind])
-    problem = build_problem(spec)
+    problem = _engine_problem(spec)
     agents = problem.make_agents()
     shared = problem.initial_shared()
     for step in range(min(STEPS, 120)):

@@ -27,6 +27,26 @@ admissible backup (checked at start, :class:`InfeasibleStartError` otherwise), `
 intersection at every step, the intersection is never empty, and every committed sample is
 admissible.  Problems must keep ``C[0]`` exactly equal to the backup law.
 
+Three shapes of problem meet this contract, and the registry (:mod:`planner.engine.registry`)
+holds one builder per mission type for any of them:
+
+(a) **a real vote** over several candidates (rigid formation, reconfiguration, radar deception,
+    constraint corridor): the loop above, the guarantee above.
+(b) **one always-accepted candidate** (circular and spherical formations): ``candidates``
+    returns only row 0 (the shared state is a clock or a leader the agents follow) and every
+    agent accepts it.  The work is done inside the agents, which verify their own samples
+    before committing them: circular, a contract covering every future sample, verified when
+    it is made; spherical, a local choice among options each checked with its backup tail.  The
+    vote is a formality; the guarantee is those checks.
+(c) **a closed-loop planner** (:class:`ClosedLoopPlanner`, leader-follower): a reference
+    problem of shape (a) or (b) is run by the engine, then a feedback law is flown along it on
+    a kinematic model and the plan is made of the law's commands.  Followers react to other
+    vehicles' states, which the agent protocol forbids, so the followers are not voted on.  The
+    guarantee is different and stated on the class: every command is projected into its
+    vehicle's envelope (hence admissible by construction, not by a vote), positions integrate
+    the commands (kinematically consistent), and whatever the projection cannot guarantee
+    (separation) is checked on the result and refused with :class:`InfeasibleStartError`.
+
 Two engines run a problem and give identical results (tested):
 :func:`planner.engine.distributed.run` runs one agent object per vehicle, its messages through a
 :class:`planner.engine.transport.Transport`; :func:`planner.engine.centralised.run_centralised`
@@ -206,3 +226,43 @@ class RunResult(Generic[S]):
     fallback_steps: int
     agents: list[Agent[S]]
     traffic: TrafficStats = field(default_factory=TrafficStats)
+
+
+class ClosedLoopPlanner(ABC):
+    """Shape (c) of the contract: a reference :class:`Problem` run by the engine, then a
+    feedback law flown along its result; the plan is the law's commands.
+
+    The engine (:func:`planner.engine.registry.plan_problem`) runs :meth:`reference` through the
+    distributed or the centralised engine (identical results, so the plan is identical too) and
+    hands the finished run to :meth:`to_plan`.  What an implementation promises:
+
+    * every sample of every vehicle is admissible for its envelope: each command is projected
+      into the envelope against the previous command (speed band, turn rate with stall at the
+      load factor, acceleration and turn-acceleration limits), so no vote is needed;
+    * the tracks are kinematically consistent: positions integrate the commanded airspeed and
+      turn rate (plus the wind) exactly as ``skyform verify`` checks them;
+    * a property the projection cannot guarantee (e.g. separation between vehicles) is checked
+      on the result, and the plan is refused with :class:`InfeasibleStartError` naming it.
+
+    Attributes:
+        dt_s: sample period of the plan, s.
+    """
+
+    dt_s: float
+
+    @abstractmethod
+    def reference(self) -> Problem[Any]:
+        """The reference problem the engine runs (a fresh one at each call)."""
+
+    @abstractmethod
+    def to_plan(self, result: RunResult[Any], planning: dict[str, Any]) -> Plan:
+        """Fly the feedback law along the finished reference run and package the plan.
+
+        Args:
+            result: the reference problem's finished run.
+            planning: the engine's statistics of that run (mode, CPU seconds, ...), extended by
+                the closed loop's own and stored in ``extras['planning']``.
+
+        Raises:
+            InfeasibleStartError: a property the law cannot guarantee fails on the result.
+        """

@@ -1,13 +1,13 @@
-"""Dispatch: MissionSpec -> Problem -> :class:`planner.core.plan.Plan`, for any registered mission
+"""Dispatch: MissionSpec -> problem -> :class:`planner.core.plan.Plan`, for any registered mission
 type.
 
-A mission type registers either a builder ``MissionSpec -> Problem`` in :data:`BUILDERS` (the
-problem implements :meth:`planner.engine.problem.Problem.to_plan`), or a whole planner
-``(MissionSpec, distributed: bool) -> Plan`` in :data:`PLANNERS` (checked first).
-:func:`plan_mission` runs the distributed engine (one agent per vehicle, messages through a
-transport) by default, or the vectorised centralised one (identical result, tested), and
-records the planning statistics (steps, CPU time, real-time factor, messages and bytes per
-step) in ``extras['planning']``.
+Every mission type registers **one line** in :data:`BUILDERS`: a builder ``MissionSpec ->
+Problem | ClosedLoopPlanner`` (the two shapes of :mod:`planner.engine.problem`'s contract).
+:func:`plan_problem` runs a :class:`~planner.engine.problem.Problem` (or a closed-loop planner's
+reference problem) through the distributed engine (one agent per vehicle, messages through a
+transport) by default, or the vectorised centralised one (identical result, tested), records the
+planning statistics (steps, CPU time, real-time factor, messages and bytes per step) in
+``extras['planning']`` and lets the problem (or the planner's closed loop) build the plan.
 """
 
 from __future__ import annotations
@@ -20,40 +20,38 @@ from planner.core.plan import Plan
 from planner.core.spec import MissionSpec
 from planner.engine.centralised import run_centralised
 from planner.engine.distributed import run
-from planner.engine.problem import Problem
+from planner.engine.problem import ClosedLoopPlanner, Problem
 from planner.engine.transport import InProcessTransport
 from planner.problems.circular_formation.problem import build_circular_formation
 from planner.problems.constraint_corridor.problem import build_constraint_corridor
-from planner.problems.leader_follower.problem import plan_leader_follower
+from planner.problems.leader_follower.problem import build_leader_follower
 from planner.problems.radar_deception.problem import build_radar_deception
 from planner.problems.reconfiguration.problem import build_reconfiguration
 from planner.problems.rigid_formation.problem import build_rigid_formation
 from planner.problems.spherical_formation.problem import build_spherical_formation
 
-#: mission ``type`` -> builder (MissionSpec -> Problem). Other problem modules add one line.
-BUILDERS: dict[str, Callable[[MissionSpec], Problem[Any]]] = {
-    "rigid_formation": build_rigid_formation,
-    "reconfiguration": build_reconfiguration,
-    "radar_deception": build_radar_deception,
-    "constraint_corridor": build_constraint_corridor,
-    "circular_formation": build_circular_formation,
-    "spherical_formation": build_spherical_formation,
-}
+#: What a builder returns: a problem the engine votes on (shapes a and b of the contract), or a
+#: closed-loop planner over a reference problem (shape c).
+Planned = Problem[Any] | ClosedLoopPlanner
 
-
-#: mission ``type`` -> planner (MissionSpec, distributed) -> Plan, for problems that package
-#: their own plans.
-PLANNERS: dict[str, Callable[[MissionSpec, bool], Plan]] = {
-    "leader_follower": plan_leader_follower,
+#: mission ``type`` -> builder (MissionSpec -> Problem or ClosedLoopPlanner); one line per type.
+BUILDERS: dict[str, Callable[[MissionSpec], Planned]] = {
+    "rigid_formation": build_rigid_formation,  # (a) vote
+    "reconfiguration": build_reconfiguration,  # (a) vote
+    "radar_deception": build_radar_deception,  # (a) vote
+    "constraint_corridor": build_constraint_corridor,  # (a) vote
+    "circular_formation": build_circular_formation,  # (b) one candidate
+    "spherical_formation": build_spherical_formation,  # (b) one candidate
+    "leader_follower": build_leader_follower,  # (c) closed loop over a rigid reference
 }
 
 
 def known_types() -> list[str]:
     """Mission types that can be planned."""
-    return sorted(set(BUILDERS) | set(PLANNERS))
+    return sorted(BUILDERS)
 
 
-def build_problem(spec: MissionSpec) -> Problem[Any]:
+def build_problem(spec: MissionSpec) -> Planned:
     """The problem for ``spec`` (KeyError naming the known types for an unknown one)."""
     kind = spec.task.get("type", "")
     try:
@@ -64,16 +62,24 @@ def build_problem(spec: MissionSpec) -> Problem[Any]:
     return builder(spec)
 
 
-def plan_problem(problem: Problem[Any], distributed: bool = True) -> Plan:
-    """Run ``problem`` to completion and build its plan (with ``extras['planning']``)."""
+def plan_problem(problem: Planned, distributed: bool = True) -> Plan:
+    """Run ``problem`` to completion and build its plan (with ``extras['planning']``).
+
+    Args:
+        problem: a :class:`Problem`, or a :class:`ClosedLoopPlanner` whose reference problem is
+            run and handed to its closed loop.
+        distributed: the distributed engine (one agent per vehicle, messages counted) if True,
+            else the centralised one (identical result).
+    """
     t0 = time.process_time()
+    reference = problem.reference() if isinstance(problem, ClosedLoopPlanner) else problem
     if distributed:
-        result = run(problem, InProcessTransport())
+        result = run(reference, InProcessTransport())
     else:
-        result = run_centralised(problem)
+        result = run_centralised(reference)
     cpu = time.process_time() - t0
     steps = len(result.choices)
-    sim_t = steps * problem.dt_s
+    sim_t = steps * reference.dt_s
     planning = {
         "mode": "distributed" if distributed else "centralised",
         "cpu_s": cpu,
@@ -85,11 +91,7 @@ def plan_problem(problem: Problem[Any], distributed: bool = True) -> Plan:
 
 def plan_mission(spec: MissionSpec, distributed: bool = True) -> Plan:
     """Build, run and package the plan of a validated mission."""
-    planner = PLANNERS.get(spec.task.get("type", ""))
-    if planner is not None:
-        plan = planner(spec, distributed)
-    else:
-        plan = plan_problem(build_problem(spec), distributed)
+    plan = plan_problem(build_problem(spec), distributed)
     if spec.wind is not None and "wind" not in plan.extras:
         # positions are over the ground, heading and airspeed air-relative: `skyform verify`
         # needs the steady wind to check one against the other
