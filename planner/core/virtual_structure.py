@@ -53,10 +53,12 @@ class VSState:
         u: structure turn rate, rad/s (positive right).
         s: shape-change progress of the current phase (0 = from-shape; >= 1 = to-shape).
         sd: ds/dt, 1/s (never negative).
-        phase: index of the shape phase the change starts from (see reconfiguration).
+        phase: index of the shape phase the change starts from
+            (:func:`planner.problems.reconfiguration.shapes.plan_phases`).
         wp: index of the waypoint being flown to (len(waypoints) = all reached).
         last: the shared control applied over the previous step (A, B, C); zeros at t = 0.
-        m: turn rate in grid units, ``u = m * delta * dt`` exactly (see rigid_formation).
+        m: turn rate in grid units, ``u = m * delta * dt`` exactly
+            (:func:`planner.problems.rigid_formation.kernel.turn_law`).
         q: turn-rate rate of the previous step in grid units, ``B = q * delta``.
     """
 
