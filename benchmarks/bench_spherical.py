@@ -28,9 +28,9 @@ from planner.problems.spherical_formation.problem import (
     SphereAgent,
     SphericalFormationProblem,
     build_spherical_formation,
-    setup_from_spec,
-    sphere_spec,
 )
+from planner.problems.spherical_formation.setup import setup_from_spec
+from tests._orbit_workloads import sphere_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ("spherical_4.yaml", "spherical_c172p_4_wind.yaml")

@@ -25,20 +25,21 @@ from planner.core.wind import WindField
 from planner.engine.centralised import run_centralised
 from planner.engine.distributed import run
 from planner.engine.problem import InfeasibleStartError
-from planner.problems.spherical_formation.problem import (
-    GRID_UNITS,
+from planner.problems.spherical_formation.network import (
     DelayedNetwork,
     DelayModel,
-    Gains,
+    StateMessage,
+    spanning_tree_problems,
+)
+from planner.problems.spherical_formation.problem import (
+    GRID_UNITS,
+    Option,
     SphereAgent,
     SphericalFormationProblem,
-    StateMessage,
-    _Option,
     build_spherical_formation,
-    setup_from_spec,
-    spanning_tree_problems,
-    sphere_spec,
 )
+from planner.problems.spherical_formation.setup import Gains, setup_from_spec
+from tests._orbit_workloads import sphere_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -299,7 +300,7 @@ def test_feasibility_survives_wild_guidance_and_corrupt_messages(monkeypatch, co
 
         def wild(self, shared, rate):
             g = GRID_UNITS
-            return _Option(
+            return Option(
                 self.v + float(rng.uniform(-3.0, 3.0)) * self.lim.dv,
                 self.m + int(rng.integers(-3 * g, 3 * g + 1)),
                 self.nc + int(rng.integers(-3 * g, 3 * g + 1)),

@@ -56,7 +56,7 @@ and ``|c|`` to 0 (integer grids: ``omega = m q_w``, ``c = n q_c``, the ramp remo
 admissible forever whatever the wind does (every limit is air-relative).  The check covers the
 speed band, the stall floor at the larger of the level-turn and the 3-D (turn plus pull-up)
 load factor, bank, the turn radius with the horizontal airspeed, |dV/dt|, |d omega/dt|, climb
-rate, flight-path angle and vertical acceleration (limits as given, :data:`GUARD`).  The
+rate, flight-path angle and vertical acceleration (limits as given, ``kernel.GUARD``).  The
 backup from the next state is verified exactly as it will be flown (same integers, same
 floats), so the recursive-feasibility argument of :mod:`planner.engine.problem` holds and every
 sample
@@ -68,31 +68,37 @@ Delays, lost or stale messages only change which admissible option is preferred.
 from __future__ import annotations
 
 import math
-import struct
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.core.envelope import Envelope
-from planner.core.plan import Plan, Track, VehiclePlan, closest_approach
-from planner.core.spec import MissionSpec, VehicleSpec
-from planner.core.wind import WindField
+from planner.core.plan import Plan, Track
+from planner.core.spec import MissionSpec
 from planner.engine.problem import Agent, AgentReply, InfeasibleStartError, Problem, RunResult
+from planner.problems.spherical_formation import output
+from planner.problems.spherical_formation.kernel import (
+    Limits,
+    flyable_rate_band,
+    rate_band,
+    seq_ok,
+    wrap_angle,
+)
+from planner.problems.spherical_formation.network import (
+    DelayedNetwork,
+    StateMessage,
+    spanning_tree_problems,
+)
+from planner.problems.spherical_formation.setup import (
+    CONTROLLERS,
+    LeaderState,
+    SphereSetup,
+    setup_from_spec,
+)
 
 FloatArray = NDArray[np.float64]
 
-#: Relative shrink of every limit in the agents' checks.  0: the checks are deterministic (the
-#: backup is re-verified from the same floats), and the margins they accept differ from those
-#: of :func:`planner.core.envelope.admissibility` only by the rounding of equivalent formulas
-#: (~1e-15 relative), far inside its 1e-9 tolerance; a vehicle may start at exactly v_min.
-GUARD = 0.0
-#: The name of the virtual leader in ``communication.edges``.
-LEADER = "leader"
-#: Controllers: the seed's delay-aware design and the delay-free comparison.
-CONTROLLERS = ("delay_aware", "delay_free")
 #: Grid units per backup ramp step (turn rate and climb rate).
 GRID_UNITS = 64
 #: Fraction of the climb limits the guidance uses (the backup never increases |c|).
@@ -101,312 +107,13 @@ CLIMB_FRACTION = 0.75
 MAX_TAIL = 5000
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-# --------------------------------------------------------------------------------------------
-# communication
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class DelayModel:
-    """Per-edge time-varying delays ``tau_e(t) = lo + (hi - lo) (1 + sin(2 pi t / P_e +
-    phi_e)) / 2`` with per-edge period ``P_e`` in ``[0.7, 1.3] period_s`` and phase ``phi_e``
-    drawn from ``seed``.  Bounded (``lo <= tau <= hi``) with ``|tau'| <= pi (hi - lo) /
-    (0.7 period_s)`` (seed Assumption 2).
-
-    Attributes:
-        min_s, max_s: delay bounds, s.
-        period_s: nominal period of the variation, s.
-        seed: random seed of the per-edge periods and phases.
-    """
-
-    min_s: float = 0.0
-    max_s: float = 1.0
-    period_s: float = 7.0
-    seed: int = 0
-
-    def edge_params(self, n_edges: int) -> tuple[FloatArray, FloatArray]:
-        """(periods, phases) of ``n_edges`` edges (deterministic in ``seed``)."""
-        rng = np.random.default_rng(self.seed)
-        periods = self.period_s * rng.uniform(0.7, 1.3, n_edges)
-        phases = rng.uniform(0.0, 2.0 * math.pi, n_edges)
-        return periods, phases
-
-    def delay(self, period: float, phase: float, t_s: float) -> float:
-        """tau_e(t), s."""
-        s = 0.5 * (1.0 + math.sin(2.0 * math.pi * t_s / period + phase))
-        return self.min_s + (self.max_s - self.min_s) * s
-
-
-@dataclass(frozen=True)
-class StateMessage:
-    """What a vehicle broadcasts to its out-neighbours each sample.
-
-    Attributes:
-        sender: agent index.
-        step: sample index of the time stamp (``t = step * dt``).
-        psi_ref: the sender's reference phase at the stamp, rad (unwrapped).
-        theta: the sender's phase at the stamp, rad (unwrapped).
-    """
-
-    sender: int
-    step: int
-    psi_ref: float
-    theta: float
-
-    FORMAT = "<HIdd"
-
-    def encode(self) -> bytes:
-        """Wire form: uint16 sender, uint32 step, two float64."""
-        return struct.pack(self.FORMAT, self.sender, self.step, self.psi_ref, self.theta)
-
-    @classmethod
-    def decode(cls, data: bytes) -> StateMessage:
-        """Inverse of :meth:`encode`."""
-        s, k, p, th = struct.unpack(cls.FORMAT, data)
-        return cls(s, k, p, th)
-
-
-@dataclass
-class DelayedNetwork:
-    """Delivers encoded :class:`StateMessage` bytes along the graph's edges with delays.
-
-    A message posted at sample ``k`` on edge ``e`` arrives at sample
-    ``k + ceil(tau_e(k dt) / dt)``; :meth:`receive` returns, per in-neighbour, the newest
-    message (largest stamp) that has arrived by then.  Counts messages and bytes.
-    """
-
-    dt: float
-    model: DelayModel
-    out_edges: list[list[tuple[int, int]]]  # per sender: (receiver, edge index)
-    n_agents: int
-    messages: int = 0
-    bytes: int = 0
-    _queues: list[list[tuple[int, int, bytes]]] = field(default_factory=list)
-    _latest: list[dict[int, tuple[int, bytes]]] = field(default_factory=list)
-    _periods: FloatArray = field(default_factory=lambda: np.zeros(0))
-    _phases: FloatArray = field(default_factory=lambda: np.zeros(0))
-    max_age_steps: int = 0
-
-    def __post_init__(self) -> None:
-        n_e = sum(len(x) for x in self.out_edges)
-        self._periods, self._phases = self.model.edge_params(n_e)
-        self._queues = [[] for _ in range(self.n_agents)]
-        self._latest = [{} for _ in range(self.n_agents)]
-
-    def delay_steps(self, edge: int, step: int) -> int:
-        """The delay of a message posted at ``step`` on ``edge``, in samples."""
-        tau = self.model.delay(
-            float(self._periods[edge]), float(self._phases[edge]), step * self.dt
-        )
-        return max(0, math.ceil(tau / self.dt - 1e-9))
-
-    def post(self, sender: int, step: int, payload: bytes) -> None:
-        """Send ``payload`` (stamped ``step``) from ``sender`` to each of its out-neighbours."""
-        for recv, e in self.out_edges[sender]:
-            self._queues[recv].append((step + self.delay_steps(e, step), step, payload))
-            self.messages += 1
-            self.bytes += len(payload)
-
-    def receive(self, receiver: int, step: int) -> dict[int, StateMessage]:
-        """Newest arrived message per in-neighbour of ``receiver`` at sample ``step``."""
-        q = self._queues[receiver]
-        latest = self._latest[receiver]
-        keep = []
-        for arr, stamp, payload in q:
-            if arr <= step:
-                msg = StateMessage.decode(payload)
-                old = latest.get(msg.sender)
-                if old is None or stamp > old[0]:
-                    latest[msg.sender] = (stamp, payload)
-            else:
-                keep.append((arr, stamp, payload))
-        self._queues[receiver] = keep
-        out = {}
-        for s, (stamp, payload) in latest.items():
-            out[s] = StateMessage.decode(payload)
-            self.max_age_steps = max(self.max_age_steps, step - stamp)
-        return out
-
-
-def spanning_tree_problems(n: int, edges: Sequence[tuple[int, int]]) -> list[int]:
-    """Vehicles (indices) the leader (index -1) cannot reach along the directed ``edges``
-    ``(from, to)``: empty when the graph contains a spanning tree rooted at the leader."""
-    out: dict[int, list[int]] = {}
-    for a, b in edges:
-        out.setdefault(a, []).append(b)
-    seen = {-1}
-    todo = [-1]
-    while todo:
-        x = todo.pop()
-        for y in out.get(x, []):
-            if y not in seen:
-                seen.add(y)
-                todo.append(y)
-    return [i for i in range(n) if i not in seen]
-
-
-# --------------------------------------------------------------------------------------------
-# setup
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Gains:
-    """Formation and guidance gains (SI).
-
-    Attributes:
-        k: consensus gain of the phase references, 1/s.
-        k_theta: phase tracking gain, 1/s.
-        k_radial: radial (orbit) error gain, 1/s.
-        k_heading: heading error gain, 1/s.
-        k_up: altitude (sphere) error gain, 1/s.
-        rate_band: largest relative deviation of a reference phase rate from Omega_0.
-    """
-
-    k: float = 0.1
-    k_theta: float = 0.03
-    k_radial: float = 0.1
-    k_heading: float = 0.5
-    k_up: float = 0.05
-    rate_band: float = 0.15
-
-
-@dataclass(frozen=True)
-class SphereSetup:
-    """Everything the spherical formation problem needs, SI.
-
-    Attributes:
-        name, origin: mission name and origin.
-        vehicles: vehicle specs, mission order.
-        centre: sphere centre (north, east, up), m.
-        radius: sphere radius, m.
-        polar: (N,) polar angle (latitude) of each vehicle's orbit, rad.
-        pattern: (N,) formation phases psi*_i, rad.
-        leader_phase: psi_0(0), rad.
-        leader_rate: Omega_0, rad/s (positive = clockwise seen from above = right turns).
-        edges: (from, to) index pairs, the leader is -1.
-        delay: the delay model.
-        controller: one of :data:`CONTROLLERS`.
-        gains: the gains.
-        wind: the wind field.
-        dt: sample period, s.
-        duration: planned time, s.
-        min_separation: smallest 3-D distance the plan must keep between any two vehicles,
-            between samples too (0: not checked), m.
-    """
-
-    name: str
-    origin: dict[str, float]
-    vehicles: tuple[VehicleSpec, ...]
-    centre: tuple[float, float, float]
-    radius: float
-    polar: FloatArray
-    pattern: FloatArray
-    leader_phase: float
-    leader_rate: float
-    edges: tuple[tuple[int, int], ...]
-    delay: DelayModel
-    controller: str
-    gains: Gains
-    wind: WindField
-    dt: float
-    duration: float
-    min_separation: float = 0.0
-
-    @property
-    def orbit_radius(self) -> FloatArray:
-        """R_i = rho cos phi_i, m."""
-        return self.radius * np.cos(self.polar)
-
-    @property
-    def orbit_up(self) -> FloatArray:
-        """U_i = C_up + rho sin phi_i, m."""
-        return self.centre[2] + self.radius * np.sin(self.polar)
-
-
-@dataclass(frozen=True)
-class LeaderState:
-    """The shared virtual state: the virtual leader at one sample.
-
-    Attributes:
-        step: sample index.
-        t_s: time, s.
-        phase: psi_0, rad (unwrapped).
-    """
-
-    step: int
-    t_s: float
-    phase: float
-
-
-class _Limits:
-    """One envelope's limits, guarded (shrunk by :data:`GUARD`), as floats."""
-
-    def __init__(self, env: Envelope, dt: float) -> None:
-        g1 = 1.0 - GUARD
-        self.env = env
-        self.vmin = env.v_min_mps * (1.0 + GUARD)
-        self.vmax = env.v_max_mps * g1
-        self.svs4 = (env.stall_margin * env.v_stall_mps) ** 4 * (1.0 + GUARD)
-        self.g = env.g_mps2
-        self.gtan = env.g_mps2 * math.tan(env.bank_max_rad) * g1
-        self.rmin = env.r_min_m * (1.0 + GUARD)
-        self.dv = env.accel_max_mps2 * dt * g1
-        self.dw = env.turn_accel_max_rps2 * dt * g1
-        self.climb = env.climb_rate_max_mps * g1
-        self.sfpa = math.sin(env.flight_path_angle_max_rad) * g1
-        self.dc = env.vertical_accel_max_mps2 * dt * g1
-        self.dt = dt
-        self._vs = env.stall_margin * env.v_stall_mps
-
-    def turn_rate_max(self, v: float) -> float:
-        """Scalar :meth:`Envelope.turn_rate_max` (unguarded), rad/s."""
-        env = self.env
-        if not env.v_min_mps <= v <= env.v_max_mps:
-            return 0.0
-        w = min(self.g * math.tan(env.bank_max_rad) / v, v / env.r_min_m)
-        if self._vs > 0:
-            n_max = (v / self._vs) ** 2
-            w = min(w, self.g * math.sqrt(max(n_max * n_max - 1.0, 0.0)) / v)
-        return w
-
-    def speed_min(self, w: float) -> float:
-        """Scalar :meth:`Envelope.speed_min` (unguarded), m/s."""
-        vs4 = self._vs**4
-        a = vs4 * w * w / self.g**2
-        v_stall = math.sqrt(0.5 * (a + math.sqrt(a * a + 4 * vs4)))
-        return max(self.env.v_min_mps, v_stall, self.env.r_min_m * abs(w))
-
-
-def _seq_ok(lim: _Limits, v: FloatArray, w: FloatArray, c: FloatArray) -> bool:
-    """Samples 1.. of (v, w, c) admissible against their predecessors (only + - * / sqrt:
-    the same numbers whatever the array length).  The stall floor uses the larger of the level
-    load factor and an upper bound of the 3-D one (|gamma'| <= |d sin gamma| / (dt min cos))."""
-    v1, w1, c1 = v[1:], w[1:], c[1:]
-    s = c / v
-    cg = np.sqrt(1.0 - s * s)
-    cg1 = cg[1:]
-    aw = np.abs(w1)
-    vw = v1 * aw
-    ig = 1.0 / lim.g
-    gdot = np.abs(s[1:] - s[:-1]) / (lim.dt * np.minimum(cg1, cg[:-1]))
-    vh = v1 * cg1
-    n2 = np.maximum(1.0 + (vw * ig) ** 2, (vh * aw * ig) ** 2 + (cg1 + v1 * gdot * ig) ** 2)
-    v2 = v1 * v1
-    ac1 = np.abs(c1)
-    ok = (v1 >= lim.vmin) & (v1 <= lim.vmax) & (v2 * v2 >= lim.svs4 * np.sqrt(n2))
-    ok &= (vw <= lim.gtan) & (aw * lim.rmin <= vh) & (ac1 <= lim.climb) & (ac1 <= v1 * lim.sfpa)
-    ok &= np.abs(v1 - v[:-1]) <= lim.dv
-    ok &= np.abs(w1 - w[:-1]) <= lim.dw
-    ok &= np.abs(c1 - c[:-1]) <= lim.dc
-    return bool(ok.all())
-
-
-# --------------------------------------------------------------------------------------------
 # the agent
 # --------------------------------------------------------------------------------------------
 @dataclass
-class _Option:
+class Option:
+    """One step's option: next airspeed ``v`` (m/s), turn-rate and climb-rate grid units
+    ``m``, ``n`` (see :class:`SphereAgent`)."""
+
     v: float
     m: int
     n: int
@@ -430,7 +137,7 @@ class SphereAgent(Agent[LeaderState]):
         self.vehicle = veh
         self.env = env = veh.envelope
         self.dt = dt = setup.dt
-        self.lim = _Limits(env, dt)
+        self.lim = Limits(env, dt)
         self.net = network
         self.gains = setup.gains
         self.wind = setup.wind
@@ -459,7 +166,7 @@ class SphereAgent(Agent[LeaderState]):
         self.ref_hist: list[float] = [self.psi_r]
         self.h_des_prev: float | None = None
         self.samples: list[tuple[float, ...]] = []
-        self._pending: tuple[float, _Option, list[_Option]] | None = None
+        self._pending: tuple[float, Option, list[Option]] | None = None
         self.option_counts = [0, 0, 0]
         #: the backup from the current state has been verified (set by :meth:`start_ok`)
         self.backup_verified = False
@@ -501,7 +208,7 @@ class SphereAgent(Agent[LeaderState]):
         n1 = (1 if n > 0 else -1) * max(abs(n) - GRID_UNITS, 0)
         return m1, n1
 
-    def _tail_ok(self, opt: _Option) -> bool:
+    def _tail_ok(self, opt: Option) -> bool:
         """Next sample ``opt`` and the backup from it admissible until straight and level."""
         steps = max(-(-abs(opt.m) // GRID_UNITS), -(-abs(opt.n) // GRID_UNITS))
         if steps > MAX_TAIL:
@@ -518,7 +225,7 @@ class SphereAgent(Agent[LeaderState]):
         c[1:-1] = nn * self.qc
         w[-1] = 0.0  # one more straight-and-level sample: the steady state
         c[-1] = 0.0
-        return _seq_ok(self.lim, v, w, c)
+        return seq_ok(self.lim, v, w, c)
 
     # --- formation law ---------------------------------------------------------------------
     def phase_rate(self, shared: LeaderState, msgs: dict[int, StateMessage]) -> float:
@@ -557,7 +264,7 @@ class SphereAgent(Agent[LeaderState]):
         rn, re = (dn / rho, de / rho) if rho > 1e-9 else (1.0, 0.0)
         th = math.atan2(de, dn)
         if self.setup.controller == "delay_aware":
-            err = _wrap(th - self.psi_r)
+            err = wrap_angle(th - self.psi_r)
             rate = rate - self.gains.k_theta * err
         gt = self.R * rate
         gr = -self.gains.k_radial * (rho - self.R)
@@ -569,15 +276,15 @@ class SphereAgent(Agent[LeaderState]):
         an, ae = gn - wn, ge - we
         return math.atan2(ae, an), math.hypot(an, ae), gn, ge
 
-    def guidance(self, shared: LeaderState, rate: float) -> _Option:
+    def guidance(self, shared: LeaderState, rate: float) -> Option:
         """The guidance option (next sample's V, m, n)."""
         env = self.env
         dt = self.dt
         t = shared.t_s
         h_des, vh_des, gn, ge = self._air_wanted(self.n, self.e, self.u, t, rate)
         h_nxt, _, _, _ = self._air_wanted(self.n + gn * dt, self.e + ge * dt, self.u, t + dt, rate)
-        w_ff = _wrap(h_nxt - h_des) / dt
-        eh = _wrap(h_des - self.h)
+        w_ff = wrap_angle(h_nxt - h_des) / dt
+        eh = wrap_angle(h_des - self.h)
         alpha = 0.5 * env.turn_accel_max_rps2
         w_des = w_ff + math.copysign(
             min(self.gains.k_heading * abs(eh), math.sqrt(2 * alpha * abs(eh))), eh
@@ -604,7 +311,7 @@ class SphereAgent(Agent[LeaderState]):
         w_cap = 0.98 * self.lim.turn_rate_max(v1) * math.sqrt(max(1.0 - (c1 / v1) ** 2, 0.0))
         w_des = min(max(w_des, -w_cap), w_cap)
         m1 = self.m + int(min(max(round((w_des - self.w) / self.qw), -GRID_UNITS), GRID_UNITS))
-        return _Option(v1, m1, n1)
+        return Option(v1, m1, n1)
 
     # --- Agent interface -------------------------------------------------------------------
     def evaluate(self, shared: LeaderState, candidates: FloatArray) -> AgentReply:
@@ -613,12 +320,12 @@ class SphereAgent(Agent[LeaderState]):
         msgs = self.net.receive(self.index, shared.step)
         rate = self.phase_rate(shared, msgs)
         m_b, n_b = self.backup_step(self.m, self.nc)
-        backup = _Option(self.v, m_b, n_b)
+        backup = Option(self.v, m_b, n_b)
         try:
             goal = self.guidance(shared, rate)
         except (ValueError, OverflowError, ZeroDivisionError):  # NaN/inf: nothing to prefer
             goal = backup
-        held = _Option(self.v, goal.m, goal.n)
+        held = Option(self.v, goal.m, goal.n)
         options = [goal, held, backup]
         chosen = 2  # the backup's tail was verified with the option committed last step
         for k, opt in enumerate(options[:2]):
@@ -660,7 +367,7 @@ class SphereAgent(Agent[LeaderState]):
         self.n += 0.5 * dt * (gn0 + vh1 * math.cos(self.h) + wn1)
         self.e += 0.5 * dt * (ge0 + vh1 * math.sin(self.h) + we1)
         th = math.atan2(self.e - self.ce, self.n - self.cn)
-        self.theta += _wrap(th - self.theta)
+        self.theta += wrap_angle(th - self.theta)
         if self.setup.controller == "delay_aware":
             self.psi_r += rate * dt
         else:
@@ -673,7 +380,7 @@ class SphereAgent(Agent[LeaderState]):
     def start_ok(self) -> bool:
         """The initial state has an admissible backup (straight and level at V)."""
         v = np.full(3, self.v)
-        self.backup_verified = _seq_ok(self.lim, v, np.zeros(3), np.zeros(3))
+        self.backup_verified = seq_ok(self.lim, v, np.zeros(3), np.zeros(3))
         return self.backup_verified
 
     def track(self) -> Track:
@@ -687,42 +394,6 @@ class SphereAgent(Agent[LeaderState]):
 
 
 # --------------------------------------------------------------------------------------------
-# the problem
-# --------------------------------------------------------------------------------------------
-def flyable_rate_band(setup: SphereSetup) -> tuple[float, float]:
-    """[lo, hi] of |Omega| every vehicle can fly on its orbit: tangential ground speed
-    R_i |Omega| with every wind up to the field's bound, inside the airspeed band (2 % inside
-    v_max) at the orbit's air turn rate (2 % above its stall-with-load-factor speed), rad/s."""
-    lo, hi = 0.0, math.inf
-    o0 = abs(setup.leader_rate)
-    g_band = 1.0 + setup.gains.rate_band
-    for i, veh in enumerate(setup.vehicles):
-        env = veh.envelope
-        r = float(setup.orbit_radius[i])
-        up = float(setup.orbit_up[i])
-        wmax = setup.wind.bound(min(up, veh.initial.up_m), max(up, veh.initial.up_m))
-        g_hi = r * o0 * g_band
-        # air turn rate on a ground circle: at most (Vg^2 / R + |dw/dt|) / (Vg - W)
-        a_lo = max(r * o0 * (2.0 - g_band) - wmax, 1e-3)
-        w_need = (g_hi * g_hi / r + setup.wind.max_rate()) / a_lo
-        v_lo = float(env.speed_min(w_need)) * 1.02
-        v_hi = 0.98 * env.v_max_mps
-        lo = max(lo, (v_lo + wmax) / r)
-        hi = min(hi, (v_hi - wmax) / r)
-    return lo, hi
-
-
-def rate_band(setup: SphereSetup) -> tuple[float, float]:
-    """[lo, hi] of the reference phase rates (signed like Omega_0): the flyable band
-    (:func:`flyable_rate_band`) intersected with Omega_0 (1 -+ rate_band)."""
-    o0 = abs(setup.leader_rate)
-    f_lo, f_hi = flyable_rate_band(setup)
-    lo = max(f_lo, o0 * (1.0 - setup.gains.rate_band))
-    hi = min(f_hi, o0 * (1.0 + setup.gains.rate_band))
-    sign = 1.0 if setup.leader_rate >= 0 else -1.0
-    return (lo * sign, hi * sign) if sign > 0 else (hi * sign, lo * sign)
-
-
 class SphericalFormationProblem(Problem[LeaderState]):
     """Spherical formation tracking with delays and wind (see the module docstring)."""
 
@@ -806,7 +477,7 @@ class SphericalFormationProblem(Problem[LeaderState]):
     # --- results ---------------------------------------------------------------------------
     def metrics(self, result: RunResult[LeaderState]) -> dict[str, Any]:
         """Formation, leader, sphere and orbit errors over time (see docs/plan-format.md)."""
-        return formation_metrics(
+        return output.formation_metrics(
             self.setup, [a for a in result.agents if isinstance(a, SphereAgent)]
         )
 
@@ -814,292 +485,12 @@ class SphericalFormationProblem(Problem[LeaderState]):
         self, result: RunResult[LeaderState], planning: dict[str, Any] | None = None
     ) -> Plan:
         """The plan with the extras ``spherical`` (geometry, graph, delays, errors), ``wind``
-        (the mission's field, for ``skyform verify``), ``traffic`` and ``planning``."""
-        s = self.setup
+        (the mission's field, for ``skyform verify``), ``traffic`` and ``planning``
+        (:func:`output.sphere_plan`)."""
         agents = [a for a in result.agents if isinstance(a, SphereAgent)]
-        vplans = [
-            VehiclePlan(a.vehicle.id, a.vehicle.sysid, a.vehicle.airframe, a.env, a.track())
-            for a in agents
-        ]
-        ids = [v.id for v in s.vehicles]
-        name = [LEADER, *ids]
-        met = formation_metrics(s, agents)
-        tr = [v.track for v in vplans]
-        ap = closest_approach(
-            tr[0].t_s,
-            np.stack([x.north_m for x in tr], 1),
-            np.stack([x.east_m for x in tr], 1),
-            np.stack([x.up_m for x in tr], 1),
-        )
-        if ap.lower_bound_m < s.min_separation:
-            a, b = ap.bound_between
-            raise InfeasibleStartError(
-                f"vehicles {ids[a]!r} and {ids[b]!r} come within {ap.lower_bound_m:.1f} m of "
-                f"each other (min_separation_m {s.min_separation:g}; closest sampled pair "
-                f"{ids[ap.between[0]]!r}/{ids[ap.between[1]]!r}: {ap.distance_m:.1f} m at "
-                f"t = {ap.t_s:.1f} s): space the orbits further apart in altitude or phase"
-            )
-        climb = {a.vehicle.id: a.array()[:, 7].tolist() for a in agents}
-        extras: dict[str, Any] = {
-            "spherical": {
-                "centre": {"north_m": s.centre[0], "east_m": s.centre[1], "up_m": s.centre[2]},
-                "radius_m": s.radius,
-                "orbits": {
-                    ids[i]: {
-                        "polar_rad": float(s.polar[i]),
-                        "radius_m": float(s.orbit_radius[i]),
-                        "up_m": float(s.orbit_up[i]),
-                        "phase_rad": float(s.pattern[i]),
-                    }
-                    for i in range(len(ids))
-                },
-                "leader": {"phase_rad": s.leader_phase, "rate_rps": s.leader_rate},
-                "edges": [[name[a + 1], name[b + 1]] for a, b in s.edges],
-                "delay": {
-                    "min_s": s.delay.min_s,
-                    "max_s": s.delay.max_s,
-                    "period_s": s.delay.period_s,
-                    "seed": s.delay.seed,
-                    "max_age_s": self.network.max_age_steps * s.dt,
-                },
-                "controller": s.controller,
-                "min_separation": {
-                    "distance_m": ap.distance_m,
-                    "between": [ids[k] for k in ap.between] if ap.between[0] >= 0 else [],
-                    "t_s": ap.t_s,
-                    "lower_bound_m": ap.lower_bound_m,
-                    "required_m": s.min_separation,
-                },
-                "climb_rate_mps": climb,
-                "option_counts": {
-                    a.vehicle.id: dict(
-                        zip(("guidance", "speed_held", "backup"), a.option_counts, strict=True)
-                    )
-                    for a in agents
-                },
-                **met,
-            },
-            "traffic": {
-                "steps": result.traffic.steps,
-                "network_messages": self.network.messages,
-                "network_bytes": self.network.bytes,
-                "network_messages_per_step": self.network.messages / max(len(result.choices), 1),
-            },
-        }
-        w = s.wind
-        if not w.steady:
-            # `skyform verify` recomputes the field at every sample (altitude and time)
-            extras["wind"] = {
-                "north_mps": w.north_mps,
-                "east_mps": w.east_mps,
-                "variation": [list(v) for v in w.variation],
-                "gradient": None if w.gradient is None else list(w.gradient),
-            }
-        elif w.north_mps or w.east_mps:
-            extras["wind"] = {"north_mps": w.north_mps, "east_mps": w.east_mps}
-        if planning:
-            extras["planning"] = dict(planning)
-        return Plan(s.name, dict(s.origin), s.dt, vplans, extras)
-
-
-def formation_metrics(setup: SphereSetup, agents: Sequence[SphereAgent]) -> dict[str, Any]:
-    """Errors over time: ``formation_error_rad`` (largest |relative phase error| over all
-    vehicle pairs), ``leader_error_rad`` (largest |theta_i - psi*_i - psi_0|), ``sphere_error``
-    (largest |lambda_i| = |1 - |p_i - C| / rho|, seed eq. 1), ``orbit_error_m`` (largest
-    horizontal distance to the orbit circle) and ``altitude_error_m``; each as a 1 Hz series
-    and summary figures (final = the largest over the last 20 % of the plan)."""
-    arrs = [a.array() for a in agents]
-    t = arrs[0][:, 0]
-    theta = np.stack([x[:, 8] for x in arrs])
-    star = setup.pattern[:, None]
-    rel = theta - star
-    n = len(agents)
-    form = np.zeros(t.size)
-    for i in range(n):
-        for j in range(i + 1, n):
-            d = (rel[i] - rel[j] + np.pi) % (2 * np.pi) - np.pi
-            form = np.maximum(form, np.abs(d))
-    psi0 = setup.leader_phase + setup.leader_rate * t
-    lead = np.max(np.abs((rel - psi0[None] + np.pi) % (2 * np.pi) - np.pi), axis=0)
-    cn, ce, cu = setup.centre
-    pn = np.stack([x[:, 1] for x in arrs]) - cn
-    pe = np.stack([x[:, 2] for x in arrs]) - ce
-    pu = np.stack([x[:, 3] for x in arrs])
-    lam = np.max(np.abs(1.0 - np.sqrt(pn**2 + pe**2 + (pu - cu) ** 2) / setup.radius), axis=0)
-    orb = np.max(np.abs(np.hypot(pn, pe) - setup.orbit_radius[:, None]), axis=0)
-    alt = np.max(np.abs(pu - setup.orbit_up[:, None]), axis=0)
-    step = max(1, round(1.0 / setup.dt))
-    tail = slice(int(0.8 * t.size), None)
-
-    def summary(x: FloatArray) -> dict[str, float]:
-        return {"initial": float(x[0]), "max": float(np.max(x)), "final": float(np.max(x[tail]))}
-
-    return {
-        "errors": {
-            "t_s": t[::step].tolist(),
-            "formation_error_rad": form[::step].tolist(),
-            "leader_error_rad": lead[::step].tolist(),
-            "sphere_error": lam[::step].tolist(),
-            "orbit_error_m": orb[::step].tolist(),
-            "altitude_error_m": alt[::step].tolist(),
-        },
-        "summary": {
-            "formation_error_rad": summary(form),
-            "leader_error_rad": summary(lead),
-            "sphere_error": summary(lam),
-            "orbit_error_m": summary(orb),
-            "altitude_error_m": summary(alt),
-        },
-    }
-
-
-# --------------------------------------------------------------------------------------------
-# construction
-# --------------------------------------------------------------------------------------------
-def setup_from_spec(spec: MissionSpec, controller: str | None = None) -> SphereSetup:
-    """SphereSetup of a validated mission (``type: spherical_formation``, SI task dict).
-
-    ``controller`` overrides the mission's (for the delay comparison)."""
-    t = spec.task
-    ids = [v.id for v in spec.vehicles]
-    index = {vid: i for i, vid in enumerate(ids)}
-    index[LEADER] = -1
-    sph = t["sphere"]
-    orbits = t["orbits"]
-    comm = t["communication"]
-    d = comm.get("delay") or {}
-    gains = Gains(**(t.get("gains") or {}))
-    return SphereSetup(
-        name=spec.name,
-        origin=dict(spec.origin),
-        vehicles=tuple(spec.vehicles),
-        centre=(float(sph["north_m"]), float(sph["east_m"]), float(sph["up_m"])),
-        radius=float(sph["radius_m"]),
-        polar=np.array([orbits[v]["polar_rad"] for v in ids], dtype=float),
-        pattern=np.array([orbits[v]["phase_rad"] for v in ids], dtype=float),
-        leader_phase=float(t["leader"]["phase_rad"]),
-        leader_rate=float(t["leader"]["rate_rps"]),
-        edges=tuple((index[a], index[b]) for a, b in comm["edges"]),
-        delay=DelayModel(
-            float(d.get("min_s", 0.0)),
-            float(d.get("max_s", 1.0)),
-            float(d.get("period_s", 7.0)),
-            int(d.get("seed", 0)),
-        ),
-        controller=controller or str(t.get("controller", "delay_aware")),
-        gains=gains,
-        wind=WindField.from_spec(spec.wind),
-        dt=float(t["dt_s"]),
-        duration=float(t["duration_max_s"]),
-        min_separation=float(t.get("min_separation_m", 0.0)),
-    )
+        return output.sphere_plan(self, agents, result, planning)
 
 
 def build_spherical_formation(spec: MissionSpec) -> SphericalFormationProblem:
     """MissionSpec (type ``spherical_formation``) -> problem."""
     return SphericalFormationProblem(setup_from_spec(spec))
-
-
-# --------------------------------------------------------------------------------------------
-# workloads (tests and benchmarks/ call this)
-# --------------------------------------------------------------------------------------------
-def sphere_spec(
-    n: int,
-    airframe_name: str = "c172p",
-    radius_m: float = 1200.0,
-    polar_deg: Sequence[float] = (30.0, 15.0, 0.0, -15.0),
-    wind: Any = None,
-    controller: str = "delay_aware",
-    duration_s: float = 300.0,
-    dt_s: float = 0.1,
-    delay_max_s: float = 1.0,
-    phase_error_deg: float = 20.0,
-    up_offset_m: float = 60.0,
-    rate_dps: float | None = None,
-    seed: int = 0,
-) -> MissionSpec:
-    """A spherical formation of ``n`` identical airframes: orbit ``k`` at ``polar_deg[k % L]``,
-    the vehicles sharing an orbit evenly spread in phase, a chain graph ``leader -> u0 -> u1 ->
-    ...`` plus ``u_{n-1} -> u1`` (a directed cycle), delays in ``[0, delay_max_s]``.  Vehicles
-    start on their orbit circle (horizontally) with phase errors up to ``phase_error_deg``,
-    ``up_offset_m`` below or above their orbit altitude, flying the tangent at the leader rate.
-    ``wind``: a :class:`planner.core.spec.WindSpec` or None."""
-    from planner.core.airframes import airframe
-    from planner.core.spec import InitialState, VehicleSpec
-
-    af = airframe(airframe_name)
-    rng = np.random.default_rng(seed)
-    levels = len(polar_deg)
-    per_level = [sum(1 for k in range(n) if k % levels == lv) for lv in range(levels)]
-    centre = (0.0, 0.0, 1200.0)
-    field_ = WindField.from_spec(wind)
-    cos_p = np.cos(np.radians(np.asarray(polar_deg, dtype=float)))
-    if rate_dps is None:
-        # the middle of the feasible ground-speed band of the largest and smallest orbits
-        wmax = field_.bound(0.0, 3000.0)
-        lo = (af.envelope.v_min_mps * 1.15 + wmax) / (radius_m * float(np.min(cos_p)))
-        hi = (af.envelope.v_max_mps * 0.9 - wmax) / (radius_m * float(np.max(cos_p)))
-        rate = 0.5 * (lo + hi)
-    else:
-        rate = math.radians(rate_dps)
-    vehicles = []
-    orbits: dict[str, dict[str, float]] = {}
-    for k in range(n):
-        lv = k % levels
-        slot = k // levels
-        phi = math.radians(polar_deg[lv])
-        star = 2.0 * math.pi * slot / per_level[lv]
-        r = radius_m * math.cos(phi)
-        up = centre[2] + radius_m * math.sin(phi)
-        th = star + math.radians(phase_error_deg) * float(rng.uniform(-1.0, 1.0))
-        pn, pe = centre[0] + r * math.cos(th), centre[1] + r * math.sin(th)
-        gt = r * rate
-        gn, ge = -math.sin(th) * gt, math.cos(th) * gt
-        wn, we = field_.at(up, 0.0)
-        an, ae = gn - wn, ge - we
-        vid = f"u{k}"
-        orbits[vid] = {"polar_rad": phi, "phase_rad": star}
-        vehicles.append(
-            VehicleSpec(
-                id=vid,
-                sysid=1 + k % 254,
-                airframe=airframe_name,
-                envelope=af.envelope,
-                initial=InitialState(
-                    pn,
-                    pe,
-                    up + (up_offset_m if k % 2 else -up_offset_m),
-                    math.atan2(ae, an),
-                    math.hypot(an, ae),
-                ),
-                link=f"udpout:127.0.0.1:{20000 + k}",
-            )
-        )
-    edges = [[LEADER, "u0"]] + [[f"u{k}", f"u{k + 1}"] for k in range(n - 1)]
-    if n > 2:
-        edges.append([f"u{n - 1}", "u1"])
-    task = {
-        "type": "spherical_formation",
-        "dt_s": dt_s,
-        "duration_max_s": duration_s,
-        "sphere": {
-            "north_m": centre[0],
-            "east_m": centre[1],
-            "up_m": centre[2],
-            "radius_m": radius_m,
-        },
-        "leader": {"phase_rad": 0.0, "rate_rps": rate},
-        "orbits": orbits,
-        "communication": {
-            "edges": edges,
-            "delay": {"min_s": 0.0, "max_s": delay_max_s, "period_s": 7.0, "seed": seed},
-        },
-        "controller": controller,
-    }
-    return MissionSpec(
-        name=f"sphere_{n}",
-        origin={"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 500.0},
-        vehicles=tuple(vehicles),
-        wind=wind,
-        task=task,
-    )
