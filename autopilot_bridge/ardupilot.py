@@ -25,17 +25,19 @@ commanded rate and never harder than the envelope.  Rate-limited to ``heading_co
 
 Failsafe.  GUIDED_CHANGE targets never expire, so the bridge's failsafe calls
 :meth:`ArduPlaneGuided.safe_loiter`: GUIDED_CHANGE_SPEED to an admissible loiter speed,
-DO_REPOSITION (COMMAND_INT, p2 bit 0 = switch to GUIDED, p3 = radius, p4 = 0 clockwise) on a
-circle joined on a tangent, and GUIDED_CHANGE_ALTITUDE to the loiter altitude (the last altitude
+DO_REPOSITION (COMMAND_INT, p2 bit 0 = switch to GUIDED, p3 = radius, p4 = 0 clockwise, 1
+counter-clockwise: the way the aircraft turns when the autopilot takes over) on a circle joined
+on a tangent, and GUIDED_CHANGE_ALTITUDE to the loiter altitude (the last altitude
 commanded): ArduPlane ignores DO_REPOSITION's altitude once a GUIDED_CHANGE_ALTITUDE has been
 accepted, until the next mode change.  A link that dies both ways reaches none of that, so
 while it streams the roll profile also keeps ArduPlane's own fallback ready: every
 :data:`FALLBACK_PERIOD_S` a DO_REPOSITION without the mode flag moves the guided loiter point to
 the admissible tangent circle the aircraft would join when the roll override lapses (3 s after
-the last roll message).  In GUIDED with the roll override fresh that point is not flown, and its
-altitude is ignored as above, so it changes nothing until the override lapses; then ArduPlane
-loiters there, at its last speed and altitude targets, instead of flying back to where it
-entered GUIDED (possibly across the formation).
+the last roll message, that roll held until then), circling the way that roll turns. In GUIDED
+with the roll override fresh that point is not flown, and its altitude is ignored as above, so
+it changes nothing until the override lapses; then ArduPlane loiters there, at its last speed
+and altitude targets, instead of flying back to where it entered GUIDED (possibly across the
+formation).
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ from autopilot_bridge.telemetry import (
     MAV_MODE_FLAG_SAFETY_ARMED,
 )
 from planner.core.atmosphere import tas_to_eas
-from planner.core.loiter import loiter_radius_at, tangent_loiter_centre
+from planner.core.loiter import loiter_direction_ccw, loiter_radius_at, tangent_loiter_centre
 
 GUIDED = 15
 TYPE_MASK_ROLL_ONLY = 198  # ignore pitch rate(2), yaw rate(4), throttle(64), attitude(128)
@@ -174,13 +176,17 @@ class ArduPlaneGuided(AutopilotProfile):
         #: (lat, lon, alt) of the failsafe loiter sent (retries resend it unchanged)
         self._loiter_point: tuple[float, float, float] | None = None
         self._loiter_basis: int | None = None  # time_boot_ms of the position it was drawn from
+        #: the direction of the last loiter sent (counter-clockwise?), kept while flying straight
+        self._loiter_ccw = False
+        #: monotonic time the failsafe stopped the roll stream (its override lapses after that)
+        self._stopped_s: float | None = None
         c = ctx.config
         self._speed = _Coalesced(c.speed_deadband_mps, c.command_refresh_s / c.time_scale)
         self._alt = _Coalesced(c.altitude_deadband_m, c.command_refresh_s / c.time_scale)
         self._next_stream = 0.0
         self.roll_sent = 0
         self._next_fallback = 0.0
-        self._fallback_future: Future[int] | None = None
+        self._loiter_radius = 0.0  # radius of the failsafe loiter sent (retries resend it)
         #: DO_REPOSITIONs sent to keep ArduPlane's fallback loiter point next to the aircraft
         self.fallback_sent = 0
 
@@ -340,28 +346,46 @@ class ArduPlaneGuided(AutopilotProfile):
     #: DO_REPOSITION would cancel the guidance itself (a GUIDED_CHANGE_HEADING target)
     fallback_loiter = True
 
-    def _ahead_s(self, st: Any) -> float:
-        """Vehicle seconds from the latest telemetry to where a loiter takes over: its age, the
-        roll override's hold, the roll-in."""
+    def _ahead_s(self, st: Any, hold_s: float | None = None) -> float:
+        """Vehicle seconds from the latest telemetry to where a loiter takes over: its age, what
+        is left of the roll override's hold (``hold_s``; all of it by default), the roll-in."""
         g = self.ctx.tracker.gpi
         clock = self.vehicle_clock
         if clock is not None and g is not None:
             stale = clock() - g.time_boot_ms * 1e-3
         else:
             stale = (time.monotonic() - st.t_s) * self.ctx.config.time_scale
-        return stale + self.override_hold_s + LOITER_ROLL_IN_S
+        hold = self.override_hold_s if hold_s is None else hold_s
+        return stale + hold + LOITER_ROLL_IN_S
 
-    def _tangent_loiter(self, st: Any, radius_m: float) -> tuple[float, float]:
-        """(lat, lon) deg of the centre of the clockwise loiter of ``radius_m`` the aircraft
-        joins on a tangent where the autopilot takes it over (:func:`tangent_loiter_centre`)."""
+    def _tangent_loiter(
+        self,
+        st: Any,
+        radius_m: float,
+        turn_rate_rps: float | None = None,
+        hold_s: float | None = None,
+    ) -> tuple[float, float]:
+        """(lat, lon) deg of the centre of the loiter of ``radius_m`` the aircraft joins on a
+        tangent where the autopilot takes it over (:func:`tangent_loiter_centre`), circling the
+        way it turns then (:func:`loiter_direction_ccw`; the direction is kept in
+        ``_loiter_ccw`` for the DO_REPOSITION's p4).
+
+        ``turn_rate_rps``: the turn flown until the take-over, rad/s; the last roll command's
+        (its override holds that bank until it lapses), else the measured one.  ``hold_s``: what is
+        left of the last roll override's hold, s (:meth:`_ahead_s`)."""
+        w = st.turn_rate_rps if turn_rate_rps is None else turn_rate_rps
+        self._loiter_ccw = loiter_direction_ccw(
+            w, st.airspeed_mps, self.ctx.envelope.g_mps2, self._loiter_ccw
+        )
         cn, ce = tangent_loiter_centre(
             st.north_m,
             st.east_m,
             st.course_rad,
             st.groundspeed_mps,
-            st.turn_rate_rps,
+            w,
             radius_m,
-            self._ahead_s(st),
+            self._ahead_s(st, hold_s),
+            self._loiter_ccw,
         )
         lat, lon, _ = self.ctx.frame.to_geodetic(cn, ce, st.up_m)
         return lat, lon
@@ -372,9 +396,9 @@ class ArduPlaneGuided(AutopilotProfile):
         return float(sent[0]) if sent is not None else float(st.alt_m)
 
     def _send_fallback(self, sp: Setpoint, now: float) -> None:
-        f = self._fallback_future
-        if f is not None and not f.done():
-            return
+        # a fallback still unanswered is superseded, not waited for: with the downlink gone and
+        # the uplink up the roll stream goes on, and only a fresh point matches where the
+        # aircraft will be when the override lapses (a stale one is behind it: a hard capture)
         st = self.state()
         if st is None:
             return
@@ -383,33 +407,50 @@ class ArduPlaneGuided(AutopilotProfile):
         # flown at the last speed target, which nobody can change once the link is gone
         factor = max(ctx.config.loiter_radius_factor, self.loiter_factor_floor)
         r = loiter_radius_at(ctx.envelope, sp.airspeed_mps, factor)
-        lat, lon = self._tangent_loiter(st, r)
-        f = ctx.link.command_int(
+        lat, lon = self._tangent_loiter(st, r, sp.turn_rate_rps)
+        ctx.link.command_int(
             MAV.MAV_CMD_DO_REPOSITION,
             frame=MAV.MAV_FRAME_GLOBAL,
             p1=-1.0,
             p2=0.0,  # no mode change: a vehicle a pilot took out of GUIDED stays out
             p3=r,
-            p4=0.0,
+            p4=1.0 if self._loiter_ccw else 0.0,  # ArduPlane: non-zero = counter-clockwise
             x=deg_e7(lat),
             y=deg_e7(lon),
             z=self._alt_target_amsl(st),
         )
-        self._fallback_future = f
         self.fallback_sent += 1
 
     def _keep_lateral(self, sp: Setpoint, now: float) -> None:
         self._send_roll(sp, now)
 
     # --- failsafe --------------------------------------------------------------------------
+    def _rejoin(self, st: Any, radius_m: float) -> tuple[float, float, float]:
+        """(lat, lon, radius m) of the loiter to command when the link comes back during a
+        failsafe (the aircraft flew on by itself meanwhile): a circle joined on a tangent from
+        where it is now, turning the way it turns now, after what is left of the roll
+        override's hold.  Why not the whole hold: the stream stopped when the failsafe began,
+        so dead-reckoning a hold that is over puts the tangent point seconds along a steep turn
+        (our SITL then captured inside r_min); a point too far ahead is harmless, one behind
+        the aircraft is a hard capture.  Flying its own loiter, the aircraft is already on the
+        circle this draws."""
+        stopped = self._stopped_s
+        since = 0.0 if stopped is None else time.monotonic() - stopped
+        left = max(self.override_hold_s - since * self.ctx.config.time_scale, 0.0)
+        lat, lon = self._tangent_loiter(st, radius_m, hold_s=left)
+        return lat, lon, radius_m
+
     def safe_loiter(self, reason: str) -> Future[int]:
         ctx = self.ctx
         link = ctx.link
         with self.lock:
             first = self.active  # a retry (streaming already stopped) resends the same loiter
             self.active = False  # stop streaming first: the roll override then expires
+            if first:
+                self._stopped_s = time.monotonic()
         st = ctx.tracker.state()
         lp = self._loiter_plan(st)
+        radius = lp.radius_m
         alt_ref = st.alt_m if st is not None else ctx.frame.alt_m
         v_cmd = (
             tas_to_eas(lp.airspeed_mps, alt_ref)
@@ -420,28 +461,33 @@ class ArduPlaneGuided(AutopilotProfile):
         basis = g.time_boot_ms if g is not None else None
         if st is not None and not first and self._loiter_point is not None:
             lat, lon, alt = self._loiter_point
+            radius = self._loiter_radius  # a retry resends the same circle
             if basis != self._loiter_basis:
-                # the link came back: the aircraft flew on (its own fallback loiter, say), so a
-                # circle drawn from the old position would now be a hard turn away; join one
-                # on a tangent from where it is now, at the same altitude
-                lat, lon = self._tangent_loiter(st, lp.radius_m)
+                # the link came back: the aircraft flew on, so a circle drawn from the old
+                # position would now be a hard turn away (:meth:`_rejoin`)
+                lat, lon, radius = self._rejoin(st, lp.radius_m)
                 self._loiter_point = (lat, lon, alt)
         elif st is not None:
             # joined on a tangent (tangent_loiter_centre says why) where the autopilot starts
-            # it: the last position dead-reckoned over its age, the override's hold, a roll-in
-            lat, lon = self._tangent_loiter(st, lp.radius_m)
+            # it: the last position dead-reckoned over its age, the override's hold (at the last
+            # roll sent), a roll-in
+            held = self.last_setpoint.turn_rate_rps if self.last_setpoint is not None else None
+            lat, lon = self._tangent_loiter(st, lp.radius_m, held)
             alt = self._alt_target_amsl(st)  # the altitude it was told to fly, not wherever
             self._loiter_point = (lat, lon, alt)
         else:  # never heard a position: loiter at the origin's altitude above it
             lat, lon, alt = ctx.frame.lat_deg, ctx.frame.lon_deg, ctx.frame.alt_m + 100.0
         self._loiter_basis = basis
+        self._loiter_radius = radius
         repo = link.command_int(
             MAV.MAV_CMD_DO_REPOSITION,
             frame=MAV.MAV_FRAME_GLOBAL,
             p1=-1.0,
             p2=float(MAV.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE),
-            p3=lp.radius_m,
-            p4=0.0,  # clockwise (NaN would also mean that, but nothing non-finite goes out)
+            p3=radius,
+            # the way the aircraft turns (non-zero = counter-clockwise; NaN would mean
+            # clockwise, but nothing non-finite goes out)
+            p4=1.0 if self._loiter_ccw else 0.0,
             x=deg_e7(lat),
             y=deg_e7(lon),
             z=alt,

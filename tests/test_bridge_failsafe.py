@@ -75,15 +75,16 @@ def test_cut_links_loiter_the_cut_vehicles_and_the_others_carry_on():
             assert 1.35 <= lag < 2.5, lag  # the last position came up to 0.1 s before the cut
         # v1 heard the DO_REPOSITION: it loiters on a feasible circle joined on a tangent where
         # the loiter takes over (its last telemetry dead-reckoned over its age, the roll
-        # override's hold and a roll-in; tangent_loiter_centre)
+        # override's hold and a roll-in, turning as the last roll sent turns it, W; clockwise
+        # since W turns right; tangent_loiter_centre)
         center, radius = _guided_point(rf, "v1")
         st = b.state("v1")  # the downlink is cut: the last telemetry, as the failsafe saw it
         ahead = losses["v1"].vehicle_t_s - st.time_boot_s
         ahead += ArduPlaneGuided.override_hold_s + LOITER_ROLL_IN_S
         want = tangent_loiter_centre(
-            st.north_m, st.east_m, st.course_rad, st.groundspeed_mps, st.turn_rate_rps, radius,
-            ahead,
+            st.north_m, st.east_m, st.course_rad, st.groundspeed_mps, W, radius, ahead,
         )  # fmt: skip
+        assert rf.vehicle("v1").personality._guided_ccw is False
         assert math.hypot(center[0] - want[0], center[1] - want[1]) < 5.0
         env = airframe("c172p").envelope
         assert radius >= env.r_min_m
@@ -189,3 +190,83 @@ def test_lockstep_vehicle_clock_failsafe_follows_simulation_time():
         free.clear()
         b.close(loiter=False)
         fleet.close()
+
+
+def _side_of_track(st, centre) -> float:
+    """> 0 when ``centre`` (north, east) lies right of ``st``'s course, < 0 left, metres."""
+    dn, de = centre[0] - st.north_m, centre[1] - st.east_m
+    return -dn * math.sin(st.course_rad) + de * math.cos(st.course_rad)
+
+
+def test_each_loiter_circles_the_way_its_aircraft_turns():
+    """A left turn hands over to a counter-clockwise loiter (DO_REPOSITION p4 = 1), a right
+    turn to a clockwise one: both ArduPlane's own fallback after a two-way cut and the bridge's
+    failsafe loiter (issue 11: a clockwise circle joined from a left turn made real ArduPlane
+    reverse its bank and capture inside r_min)."""
+    spec = mission(2)
+    with flying(spec) as (rf, b):
+
+        def sp(_t: float) -> dict[str, Setpoint]:
+            return {"v0": Setpoint(40.0, -W, 300.0), "v1": Setpoint(40.0, W, 300.0)}
+
+        fly_for(b, 4.0, sp)
+        st0 = b.state("v0")
+        b.link("v0").rx_enabled = False  # v0's link dies both ways: only its fallback is left
+        b.link("v0").tx_enabled = False
+        p0 = rf.vehicle("v0").personality
+        assert p0._guided_ccw is True  # the fallback points sent while it turned left
+        c0, r0 = _guided_point(rf, "v0")
+        assert _side_of_track(st0, c0) < -0.5 * r0
+        fly_for(b, 2.0, sp)
+        st1 = b.state("v1")
+        stop_v = rf.fleet.time_s
+        wait_sim(rf, 2.0)  # now the planner goes silent: v1's failsafe loiter
+        time.sleep(0.3)
+        assert rf.fleet.time_s > stop_v + 1.5
+        p1 = rf.vehicle("v1").personality
+        assert p1._guided_ccw is False
+        c1, r1 = _guided_point(rf, "v1")
+        assert _side_of_track(st1, c1) > 0.5 * r1
+        # and v0, its override lapsed, circles counter-clockwise about its fallback point
+        here = rf.vehicle("v0").vehicle.state()
+        assert math.hypot(here.north_m - c0[0], here.east_m - c0[1]) == pytest.approx(r0, rel=0.3)
+
+
+def test_the_loiter_direction_follows_the_turn_and_holds_when_straight():
+    from planner.core.loiter import STRAIGHT_BANK_RAD, loiter_direction_ccw
+
+    g = 9.80665
+    w_straight = 0.9 * g * math.tan(STRAIGHT_BANK_RAD) / 40.0
+    assert loiter_direction_ccw(-0.05, 40.0, g, False) is True
+    assert loiter_direction_ccw(0.05, 40.0, g, True) is False
+    assert loiter_direction_ccw(-w_straight, 40.0, g, False) is False  # straight: kept
+    assert loiter_direction_ccw(w_straight, 40.0, g, True) is True
+    assert loiter_direction_ccw(math.nan, 40.0, g, True) is True
+    # the centre lies left of the course for a counter-clockwise circle, right for clockwise
+    cw = tangent_loiter_centre(0.0, 0.0, 0.0, 40.0, 0.0, 500.0, 0.0)
+    ccw = tangent_loiter_centre(0.0, 0.0, 0.0, 40.0, 0.0, 500.0, 0.0, ccw=True)
+    assert cw == pytest.approx((0.0, 500.0)) and ccw == pytest.approx((0.0, -500.0))
+
+
+def test_a_downlink_cut_keeps_the_fallback_point_moving_with_the_aircraft():
+    """Downlink gone, uplink up: no ACK comes back, yet the roll stream goes on until the
+    failsafe, so each fallback DO_REPOSITION supersedes the unanswered one instead of waiting
+    for it (a point held back behind the aircraft made our SITL capture inside r_min)."""
+    spec = mission(1)
+    with flying(spec) as (rf, b):
+
+        def sp(_t: float) -> dict[str, Setpoint]:
+            return {"v0": Setpoint(40.0, 0.0, 300.0)}
+
+        fly_for(b, 4.0, sp)
+        b.link("v0").rx_enabled = False
+        p = rf.vehicle("v0").personality
+        t0 = rf.fleet.time_s
+        fly_for(b, 0.3, sp)
+        first = p._guided_center
+        while rf.fleet.time_s < t0 + 1.3:
+            time.sleep(0.02)
+        last = p._guided_center
+        # flying north at 40 m/s: the point moved on with it, ~1 s worth (not held back)
+        moved = math.hypot(last[0] - first[0], last[1] - first[1])
+        assert 20.0 < moved < 80.0, moved

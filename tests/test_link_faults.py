@@ -121,13 +121,10 @@ def test_fades_loiter_exactly_the_vehicles_whose_link_went_down(tmp_path: Path) 
     assert all(e["loitered"] and e["kind"] == "telemetry" for e in link["losses"])
     assert "link:" in r.stdout and "fade(s)" in r.stdout
     assert all(v["setpoints"]["admissible"] for v in rep["vehicles"])
-    bad = _violations(rep)
-    if bad:
-        # known shortfall (benchmarks/README.md, link faults): a fade that outlasts the roll
-        # override leaves the aircraft to capture its fallback loiter on its own, and the
-        # capture banks to ROLL_LIMIT, which at 40 m/s is a turn inside r_min
-        assert r.returncode == 1
-        pytest.xfail(f"fallback-loiter capture inside the envelope's r_min/bank: {bad}")
+    # a fade that outlasts the roll override leaves the aircraft to capture its fallback loiter
+    # on its own: inside the envelope only if that point moved with it and the loiter turns
+    # the way it turns (autopilot_bridge/ardupilot.py)
+    assert not _violations(rep), _violations(rep)
     assert r.returncode == 0, r.stdout + r.stderr
 
 

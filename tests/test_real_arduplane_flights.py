@@ -173,7 +173,7 @@ def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path):
             if m.command == 43001:
                 alt_cmd = float(m.z)
             elif m.command == 192:
-                loiter = (m.x * 1e-7, m.y * 1e-7, float(m.param3))
+                loiter = (m.x * 1e-7, m.y * 1e-7, float(m.param3), float(m.param4))
     assert alt_cmd is not None and loiter is not None
     # what c itself reported on its own channel after the cut
     plan = _plan(flight)
@@ -188,7 +188,8 @@ def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path):
     env = airframe(AIRFRAME).envelope
     ln, le, _ = f.origin.to_local(loiter[0], loiter[1], plan.origin["alt_m"])
     off = math.hypot(cn - ln, ce - le)
-    print(f"fallback loiter r {r:.0f} m (asked {loiter[2]:.0f}), centre off {off:.0f} m")
+    turn = "counter-clockwise" if loiter[3] else "clockwise"
+    print(f"fallback loiter r {r:.0f} m (asked {loiter[2]:.0f}, {turn}), centre off {off:.0f} m")
     assert r >= env.r_min_m
     assert off <= 0.25 * loiter[2]
     # c's flight inside the envelope: hard up to the moment ArduPlane's last roll override
@@ -212,6 +213,7 @@ def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path):
     assert res.compliant, res.lines()
     on_its_own = ft.t_record_s >= lapse_unix_s - 1.0  # overlap: the checks' smoothing windows
     res = verify_flight(series(on_its_own), env_limits)
+    print("on its own:", "; ".join(res.lines()))
     if not res.compliant:
         # Open (issue 11): in about 1 flight in 5 the real ArduPlane's own hand-over from the
         # lapsed roll override to its L1 loiter turns inside r_min for ~1 s (by 21-32 m, at

@@ -69,10 +69,12 @@ def tangent_loiter_centre(
     turn_rate_rps: float,
     radius_m: float,
     ahead_s: float,
+    ccw: bool = False,
 ) -> tuple[float, float]:
-    """Centre (north, east) of a clockwise loiter of ``radius_m`` that the vehicle joins on a
-    tangent: its position and course dead-reckoned ``ahead_s`` past the last telemetry (a steady
-    turn at ``turn_rate_rps``), the centre ``radius_m`` to the right of that course.
+    """Centre (north, east) of a loiter of ``radius_m`` that the vehicle joins on a tangent: its
+    position and course dead-reckoned ``ahead_s`` past the last telemetry (a steady turn at
+    ``turn_rate_rps``), the centre ``radius_m`` to the right of that course (clockwise loiter),
+    or to the left when ``ccw``.
 
     Why: a circle centred on the vehicle makes the autopilot turn out of it from the centre at
     its roll limit, which at cruise can be tighter than r_min (the c172p: 35 deg at 40 m/s is
@@ -88,4 +90,31 @@ def tangent_loiter_centre(
     else:  # the arc of a steady turn
         dn = v / w * (math.sin(chi) - math.sin(course_rad))
         de = v / w * (math.cos(course_rad) - math.cos(chi))
-    return north_m + dn - radius_m * math.sin(chi), east_m + de + radius_m * math.cos(chi)
+    side = -1.0 if ccw else 1.0
+    return (
+        north_m + dn - side * radius_m * math.sin(chi),
+        east_m + de + side * radius_m * math.cos(chi),
+    )
+
+
+#: the bank (rad) below which a turn is "straight" for :func:`loiter_direction_ccw`
+STRAIGHT_BANK_RAD = math.radians(3.0)
+
+
+def loiter_direction_ccw(
+    turn_rate_rps: float, airspeed_mps: float, g_mps2: float, previous_ccw: bool
+) -> bool:
+    """Whether a loiter joined from a turn at ``turn_rate_rps`` (rad/s, clockwise positive) and
+    ``airspeed_mps`` should circle counter-clockwise: the way the aircraft already turns.
+
+    Why: an autopilot taking over a left turn to fly a clockwise circle reverses its bank while
+    the heading still swings left, leaves the tangent and captures the circle with a hard bank
+    (real ArduPlane: -13 deg, then +29 deg, a turn inside r_min); joined the way it turns, the
+    hand-over only eases the bank.  Below :data:`STRAIGHT_BANK_RAD` the direction does not matter
+    and ``previous_ccw`` is kept, so the choice does not flip on noise.
+    """
+    if not (math.isfinite(turn_rate_rps) and math.isfinite(airspeed_mps)):
+        return previous_ccw
+    if abs(airspeed_mps * turn_rate_rps) < g_mps2 * math.tan(STRAIGHT_BANK_RAD):
+        return previous_ccw
+    return turn_rate_rps < 0
