@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from mission.cli import main
 from mission.planfile import write_plan
-from mission.verify.plan import climbs, envelope_margins, tolerances, verify_plan
+from mission.verify.margins import climbs, envelope_margins, tolerances
+from mission.verify.plan import verify_plan
 from planner.core.airframes import airframe
 from planner.core.envelope import Envelope, admissibility, admissibility_3d
 from planner.core.plan import Plan, Track, VehiclePlan

@@ -14,7 +14,8 @@ import sys
 from typing import Any
 
 from mission.errors import EXIT_OK, EXIT_VIOLATION, InputError, Problem
-from mission.verify.plan import REL_TOL, verify_file
+from mission.verify.margins import REL_TOL
+from mission.verify.plan import verify_file
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,6 +3,8 @@
 Import the submodules directly (this package re-exports nothing):
 
 - :mod:`mission.verify.plan`: ``skyform verify``, the re-check of a plan file against its envelopes.
+- :mod:`mission.verify.margins`, :mod:`mission.verify.consistency`: its envelope margins and
+  kinematic consistency; :mod:`mission.verify.verdict`: its verdict and formats.
 - :mod:`mission.verify.flown`: flown-data compliance (simulator states or a log's arrays).
 - :mod:`mission.verify.tracks`: track metrics against a plan (formation, altitude, line of sight).
 """
