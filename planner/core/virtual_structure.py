@@ -31,14 +31,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planner.core.envelope import Envelope
+from planner.core.quadrature import GL8_NODES, GL8_WEIGHTS
 
 FloatArray = NDArray[np.float64]
-
-# 8-point Gauss-Legendre nodes/weights on [0, 1]: the position integral over one step has a
-# smooth integrand (phase change U*dt + B*dt^2/2), so the error is far below 1e-12 m.
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
-GL_NODES = tuple(float(x) for x in 0.5 * (_GL_X + 1.0))
-GL_WEIGHTS = tuple(float(w) for w in 0.5 * _GL_W)
 
 
 @dataclass(frozen=True)
@@ -93,7 +88,8 @@ def advance_vs(
     """
     dn = 0.0
     de = 0.0
-    for x, w in zip(GL_NODES, GL_WEIGHTS, strict=True):
+    # the integrand is smooth (phase change U*dt + B*dt^2/2): the error is far below 1e-12 m
+    for x, w in zip(GL8_NODES, GL8_WEIGHTS, strict=True):
         tau = x * dt
         vel = st.v + a * tau
         ang = st.psi + st.u * tau + 0.5 * b * tau * tau

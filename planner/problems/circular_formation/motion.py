@@ -14,15 +14,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.core.frames import wrap_pi
+from planner.core.quadrature import gauss_legendre_unit
 from planner.problems.circular_formation.orbit import FrameCircle, smoother
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 #: Gauss-Legendre nodes/weights on [0, 1] for the transition's position integral.
-_GX, _GW = np.polynomial.legendre.leggauss(8)
-GL_X = 0.5 * (_GX + 1.0)
-GL_W = 0.5 * _GW
+GL_X, GL_W = gauss_legendre_unit(8)
 
 
 def ceil_steps(x_s: float, dt: float) -> int:

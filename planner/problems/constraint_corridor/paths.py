@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.core.frames import wrap_pi
+from planner.core.quadrature import gauss_legendre_unit
 from planner.engine.problem import InfeasibleStartError
 
 FloatArray = NDArray[np.float64]
@@ -29,9 +30,7 @@ MIN_RAMP_M = 10.0
 #: Largest corner turn angle, rad (a reversal cannot be flown tangent to both legs).
 MAX_TURN_RAD = math.radians(170.0)
 
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
-_GL_NODES = 0.5 * (_GL_X + 1.0)
-_GL_WEIGHTS = 0.5 * _GL_W
+_GL_NODES, _GL_WEIGHTS = gauss_legendre_unit(8)
 
 
 class CorridorError(InfeasibleStartError):

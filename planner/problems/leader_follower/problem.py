@@ -96,8 +96,8 @@ from planner.core.envelope import Envelope
 from planner.core.frames import wrap_pi
 from planner.core.loiter import safe_loiter_plan, tangent_loiter_centre
 from planner.core.plan import Plan, Track, VehiclePlan, closest_approach
+from planner.core.quadrature import GL8_NODES, GL8_WEIGHTS
 from planner.core.spec import MissionSpec
-from planner.core.virtual_structure import GL_NODES, GL_WEIGHTS
 from planner.engine.problem import ClosedLoopPlanner, InfeasibleStartError, Problem, RunResult
 from planner.tracking import Setpoint, project_setpoint
 
@@ -906,7 +906,7 @@ def _advance(
     heading exact (trapezoid), position by 8-point Gauss-Legendre quadrature, plus wind."""
     dn = np.zeros_like(n0)
     de = np.zeros_like(e0)
-    for x, wt in zip(GL_NODES, GL_WEIGHTS, strict=True):
+    for x, wt in zip(GL8_NODES, GL8_WEIGHTS, strict=True):
         tau = x * dt
         vel = v0 + (v1 - v0) * x
         ang = h0 + w0 * tau + 0.5 * (w1 - w0) * x * tau

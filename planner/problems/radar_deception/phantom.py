@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.core.envelope import Envelope
+from planner.core.quadrature import gauss_legendre
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -28,7 +29,7 @@ Q_U = 2.0**-44  # phantom turn rate, rad/s   (exact up to ~510 rad/s)
 #: Fraction of a limit the candidate grids use (keeps quantisation inside the limits).
 RATE_FRACTION = 0.98
 
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
+_GL_X, _GL_W = gauss_legendre(4)
 
 
 def quant(x: FloatArray | float, q: float) -> FloatArray:
