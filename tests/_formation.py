@@ -12,6 +12,33 @@ from planner.core.envelope import G0_MPS2, Envelope
 from planner.core.plan import Plan
 from planner.core.plan import inadmissible_samples as violations  # noqa: F401 (the tests import it)
 from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
+from planner.problems.rigid_formation.problem import FormationProblem
+
+
+class AdversarialFormation(FormationProblem):
+    """A formation whose team goal asks for random, often infeasible, rates every step."""
+
+    def __init__(self, setup, seed: int) -> None:
+        super().__init__(setup)
+        self._rng = np.random.default_rng(seed)
+
+    rejected = 0
+
+    def finished(self, shared, step):
+        return shared.t >= self.setup.duration_max - 1e-9  # fly the whole time, whatever
+
+    def evaluate_all(self, agents, shared, candidates):
+        masks = super().evaluate_all(agents, shared, candidates)
+        self.rejected += int((~masks.all(axis=0)).sum())
+        return masks
+
+    def goal_rates(self, st):
+        r = self._rng
+        return (
+            float(r.uniform(-3, 3) * self.a_lim),
+            float(r.uniform(-3, 3) * self.beta_nom),
+            float(r.uniform(-1, 3) * (self.gamma[0] if self.gamma else 0.0)),
+        )
 
 
 def make_spec(

@@ -21,7 +21,7 @@ from planner.engine.problem import Agent, AgentReply, InfeasibleStartError, Prob
 from planner.engine.registry import build_problem
 from planner.engine.transport import Decision, InProcessTransport
 from planner.problems.rigid_formation.problem import FormationProblem
-from tests._formation import random_formation, violations
+from tests._formation import AdversarialFormation, random_formation, violations
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -92,38 +92,12 @@ def test_backup_is_row_zero_and_always_accepted():
     assert steps > 100
 
 
-class _Adversarial(FormationProblem):
-    """A formation whose team goal asks for random, often infeasible, rates every step."""
-
-    def __init__(self, setup, seed: int) -> None:
-        super().__init__(setup)
-        self._rng = np.random.default_rng(seed)
-
-    rejected = 0
-
-    def finished(self, shared, step):
-        return shared.t >= self.setup.duration_max - 1e-9  # fly the whole time, whatever
-
-    def evaluate_all(self, agents, shared, candidates):
-        masks = super().evaluate_all(agents, shared, candidates)
-        self.rejected += int((~masks.all(axis=0)).sum())
-        return masks
-
-    def _nominal(self, st):
-        r = self._rng
-        return (
-            float(r.uniform(-3, 3) * self.a_lim),
-            float(r.uniform(-3, 3) * self.beta_nom),
-            float(r.uniform(-1, 3) * (self.gamma[0] if self.gamma else 0.0)),
-        )
-
-
 @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
 @given(spec=random_formation(n_max=10), seed=st.integers(0, 1000))
 def test_adversarial_team_goal_never_breaks_feasibility(spec, seed):
     """The guarantee does not depend on the team goal being sensible: the masks alone keep
     every sample admissible and the backup always available."""
-    prob = _Adversarial(build_problem(spec).setup, seed)
+    prob = AdversarialFormation(build_problem(spec).setup, seed)
     res = run_centralised(prob)
     assert len(res.choices) > 10
     assert violations(prob.to_plan(res)) == 0

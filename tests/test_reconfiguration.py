@@ -19,6 +19,7 @@ from planner.problems.reconfiguration.shapes import (
     segment_min_distance,
 )
 from tests._formation import (
+    AdversarialFormation,
     kinematic_errors,
     make_spec,
     pair_distances,
@@ -26,7 +27,6 @@ from tests._formation import (
     random_formation,
     violations,
 )
-from tests.test_engine import _Adversarial
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -141,7 +141,7 @@ def test_adversarial_shape_changes_stay_feasible(spec, seed):
         base = build_problem(spec)
     except ShapeChangeError:
         return
-    prob = _Adversarial(base.setup, seed)
+    prob = AdversarialFormation(base.setup, seed)
     res = run_centralised(prob)
     plan = prob.to_plan(res)
     assert violations(plan) == 0

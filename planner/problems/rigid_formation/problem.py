@@ -234,11 +234,13 @@ class FormationProblem(Problem[VSState]):
         cached = self._nominal_cache
         if cached is not None and cached[0] is st:
             return cached[1]
-        out = self._nominal(st)
+        out = self.goal_rates(st)
         self._nominal_cache = (st, out)
         return out
 
-    def _nominal(self, st: VSState) -> tuple[float, float, float]:
+    def goal_rates(self, st: VSState) -> tuple[float, float, float]:
+        """The team-goal rates at ``st``, computed afresh: (dV/dt m/s^2, dU/dt rad/s^2, s''
+        1/s^2); :meth:`nominal` memoises them per state (subclasses override this one)."""
         su = self.setup
         dt = su.dt
         if st.wp < len(su.waypoints):
