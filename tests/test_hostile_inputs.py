@@ -92,7 +92,12 @@ def test_unexpected_exception_is_internal_error_exit_3(capsys: pytest.CaptureFix
         cli.build_parser = real
     err = capsys.readouterr().err
     assert rc == 3
-    assert err.strip() == "skyform validate: internal error: RuntimeError: a bug over two lines"
+    head = "skyform validate: internal error (a bug, not bad input): RuntimeError: a bug over two "
+    head += "lines; traceback in "
+    assert err.count("\n") == 1 and err.startswith(head), err
+    trace = Path(err.strip().removeprefix(head))
+    assert trace.is_file() and "RuntimeError: a bug\nover two lines" in trace.read_text()
+    trace.unlink()
 
 
 # --- inputs that are not regular files ---------------------------------------------------------

@@ -52,6 +52,7 @@ def _text(d: Any) -> str:
 def run(args: argparse.Namespace) -> int:
     """Handler: derive (or read the cached) envelope and print it."""
     from sim import envelope_derive as ed
+    from sim.vehicle import TrimError
 
     name = args.airframe
     if args.cached:
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             check_output_file(ed.cache_path(), "--update-cache")
         try:
             d = ed.derive(name, fly=not args.no_fly)
-        except (RuntimeError, ValueError) as e:  # TrimError is a RuntimeError
+        except (TrimError, ValueError) as e:  # ValueError: derive's "not a fixed-wing model"
             raise _fail(name, f"cannot derive the envelope: {e}") from None
         if args.update_cache:
             path = ed.write_cache({name: d})

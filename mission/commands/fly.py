@@ -276,6 +276,7 @@ def _fly(
 def run(args: argparse.Namespace) -> int:
     """Handler: check, then (with --confirm) fly; see the module docstring."""
     from autopilot_bridge import Bridge, BridgeConfig, LinkError, PrepareError, ProfileConfig
+    from autopilot_bridge.signing import SigningKeyError
     from mission.commands.sim import plan_or_fail
     from mission.schema import load_mission
 
@@ -334,7 +335,7 @@ def run(args: argparse.Namespace) -> int:
         if resume is not None:  # the log's first record: the original plan t = 0
             bridge.mark(t_unix_s=started["plan_start_unix"])
         bridge.start()
-    except (OSError, ValueError, LinkError) as e:
+    except (OSError, SigningKeyError, LinkError) as e:  # typed: a bare ValueError is a bug
         at = next(
             (f"vehicles.{i}.link" for i, v in enumerate(spec.vehicles) if v.link in str(e)),
             "vehicles.link",
@@ -441,7 +442,7 @@ def _resume_state(folder: Path, spec: Any) -> tuple[Any, dict[str, Any]]:
         raise InputError(
             Problem(str(f), 0, "--resume", "missing: that flight never started (nothing to resume)")
         ) from None
-    except (OSError, UnicodeDecodeError, ValueError) as e:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise InputError(Problem(str(f), 0, "--resume", f"unreadable: {e}")) from None
     t = started.get("plan_start_unix") if isinstance(started, dict) else None
     if not isinstance(t, int | float) or not math.isfinite(t) or t <= 0:

@@ -19,13 +19,18 @@ from planner.core.frames import wrap_pi
 from planner.core.plan import Plan, Track
 from planner.core.vertical import altitude_profile, vertical_limits
 from planner.core.virtual_structure import VSState
-from planner.engine.problem import RunResult
+from planner.engine.problem import InfeasibleStartError, RunResult
 from planner.problems.rigid_formation.setup import FormationSetup
 
 if TYPE_CHECKING:
     from planner.problems.rigid_formation.problem import FormationProblem
 
 FloatArray = NDArray[np.float64]
+
+
+class AltitudeProfileError(InfeasibleStartError):
+    """No altitude profile reaches the waypoints' altitudes inside every member's envelope:
+    the mission cannot be planned as given (the CLI reports it as bad input, exit 2)."""
 
 
 def formation_plan(
@@ -115,12 +120,12 @@ def climb_offsets(
             break
         fraction *= 0.5
     else:
-        raise ValueError(
+        raise AltitudeProfileError(
             "no altitude profile keeps every member inside its envelope in 3-D (the planar "
             "plan leaves no stall margin for a pull-up)"
         )
     if abs(z[-1] - tgt_wp[-1]) > 0.5:
-        raise ValueError(
+        raise AltitudeProfileError(
             f"the plan ends {abs(z[-1] - tgt_wp[-1]):.0f} m short of the last altitude "
             f"({tgt_wp[-1]:g} m): the legs are too short for the climb at "
             f"{c_max:.2g} m/s; add a waypoint or a longer leg"
