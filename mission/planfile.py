@@ -26,7 +26,7 @@ from planner.core.plan import SCHEMA, TRACK_ARRAYS, Plan, Track, VehiclePlan
 
 #: Largest plan file read or written, bytes (32 MiB: ~30 s to validate; a 4-vehicle plan of
 #: 10 minutes at 10 Hz is ~3 MB).  ``skyform validate`` bounds a mission's vehicles x planning
-#: steps (:data:`mission.schema.MAX_VEHICLE_SAMPLES`) so that its plan stays below this.
+#: steps (:data:`mission.tasks.base.MAX_VEHICLE_SAMPLES`) so that its plan stays below this.
 MAX_PLAN_BYTES = 32 << 20
 
 #: Top-level keys every plan has (anything else is a problem extra).

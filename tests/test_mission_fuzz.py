@@ -27,7 +27,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mission.cli import main
-from mission.schema import DT_MIN_S
+from mission.tasks.base import DT_MIN_S
 from planner.core.airframes import AIRFRAMES
 
 SETTINGS = settings(

@@ -151,3 +151,32 @@ def test_wind_and_turbulence(tmp_path):
     d["wind"]["turbulence"] = {"sigma": 1.0}
     with pytest.raises(InputError, match=r"wind\.turbulence\.sigma: unknown key"):
         load_mission(write(tmp_path / "w.yaml", d))
+
+
+def test_mission_types_are_the_planner_registrys():
+    """Every type the schema accepts can be planned, and every plannable type can be written
+    in a mission file: the task registry and the planner registry name the same types."""
+    from mission.schema import MISSION_TYPES
+    from planner.engine.registry import known_types
+
+    assert len(set(MISSION_TYPES)) == len(MISSION_TYPES)
+    no_planner = sorted(set(MISSION_TYPES) - set(known_types()))
+    no_task = sorted(set(known_types()) - set(MISSION_TYPES))
+    assert no_planner == [], f"mission types without a planner: {no_planner}"
+    assert no_task == [], f"planner types without a mission task module: {no_task}"
+
+
+def test_one_task_module_per_mission_type():
+    """Each registered type is the ``type`` literal of its model, which lives in
+    ``mission/tasks/<type>.py``; the schema's union and known types are the registry's."""
+    from typing import get_args
+
+    from mission.schema import MISSION_TYPES, MissionFile
+    from mission.tasks import TASKS
+
+    assert tuple(TASKS) == MISSION_TYPES
+    for kind, task in TASKS.items():
+        assert task.type_name() == kind
+        assert task.__module__ == f"mission.tasks.{kind}"
+    union = MissionFile.model_fields["mission"].annotation
+    assert set(get_args(union)) == set(TASKS.values())
