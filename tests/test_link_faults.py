@@ -3,7 +3,7 @@
 Every case runs the real CLI as a subprocess (SITL fleet, bridge over UDP loopback through one
 ``sim.relay.UdpRelay`` per vehicle on the simulation clock) and judges what it wrote: flown
 compliance in ``report.json``, the failsafe against the gaps in the tlog
-(:func:`mission.linkcheck.check_failsafe`), the formation RMS.
+(:func:`mission.verify.failsafe.check_failsafe`), the formation RMS.
 """
 
 from __future__ import annotations

@@ -40,7 +40,12 @@ def _imported_after(module: str) -> list[str]:
 
 def test_the_package_has_its_modules() -> None:
     """The checks live here (a vacuous pass on an empty package is not a pass)."""
-    assert {"mission.verify.plan", "mission.verify.flown", "mission.verify.tracks"} <= set(MODULES)
+    assert {
+        "mission.verify.plan",
+        "mission.verify.flown",
+        "mission.verify.tracks",
+        "mission.verify.failsafe",
+    } <= set(MODULES)
 
 
 @pytest.mark.parametrize("module", MODULES)

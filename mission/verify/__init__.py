@@ -7,4 +7,5 @@ Import the submodules directly (this package re-exports nothing):
   kinematic consistency; :mod:`mission.verify.verdict`: its verdict and formats.
 - :mod:`mission.verify.flown`: flown-data compliance (simulator states or a log's arrays).
 - :mod:`mission.verify.tracks`: track metrics against a plan (formation, altitude, line of sight).
+- :mod:`mission.verify.failsafe`: did the telemetry failsafe fire exactly on the log's gaps.
 """
