@@ -66,6 +66,7 @@ from autopilot_bridge.telemetry import (
     MAV_MODE_FLAG_SAFETY_ARMED,
 )
 from planner.core.atmosphere import tas_to_eas
+from planner.core.frames import wrap_pi
 from planner.core.loiter import loiter_direction_ccw, loiter_radius_at, tangent_loiter_centre
 
 GUIDED = 15
@@ -610,7 +611,7 @@ class ArduPlaneGuidedHeading(ArduPlaneGuided):
             if ref is not None and self._psi_t is not None:
                 ref += sp.turn_rate_rps * (t - self._psi_t) * scale
             off = (
-                (ref - measured + math.pi) % (2 * math.pi) - math.pi
+                float(wrap_pi(ref - measured))
                 if (ref is not None and measured is not None)
                 else math.inf
             )

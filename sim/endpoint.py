@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from planner.core.frames import wrap_pi
 from sim.personality import (
     ACCEPTED,
     DENIED,
@@ -956,7 +957,7 @@ class MavlinkEndpoint:
             )
         elif mid == M.MAVLINK_MSG_ID_ATTITUDE:
             pr, qr, rr = self.vehicle.body_rates()
-            yaw = (s.heading_rad + math.pi) % (2 * math.pi) - math.pi
+            yaw = float(wrap_pi(s.heading_rad))
             mav.attitude_send(tb, s.roll_rad, s.pitch_rad, yaw, pr, qr, rr)
         elif mid == M.MAVLINK_MSG_ID_VFR_HUD:
             mav.vfr_hud_send(

@@ -41,6 +41,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.core.atmosphere import eas_to_tas, tas_to_eas
 from planner.core.envelope import Envelope
+from planner.core.frames import wrap_pi
 from sim.arduplane_params import load_table
 from sim.vehicle import FlownState, JsbsimVehicle
 
@@ -64,10 +65,6 @@ _RELATIVE_FRAMES = frozenset(
 
 #: ArduPlane's magic param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces a disarm in flight
 FORCE_DISARM_MAGIC = 21196.0
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def finite(*xs: float) -> bool:
@@ -207,7 +204,7 @@ class Guidance:
         """Command a turn rate that steers the course over ground to ``chi_c`` (rad)."""
         v = max(s.airspeed_mps, 1.0)
         w_max = G * math.tan(bank_limit_rad) / v
-        w = feedforward_rps + 0.4 * _wrap(chi_c - s.course_rad)
+        w = feedforward_rps + 0.4 * float(wrap_pi(chi_c - s.course_rad))
         self.vehicle.bank_limit_rad = bank_limit_rad
         self.vehicle.set_targets(turn_rate_rps=max(-w_max, min(w_max, w)))
 
@@ -1258,7 +1255,7 @@ class ArduPlane(Personality):
         elif t["lateral"] == "turn_rate":
             phi = math.atan(max(s.airspeed_mps, 1.0) * float(t["turn_rate_rps"]) / G)
         else:
-            err = _wrap(float(t["heading_rad"]) - s.heading_rad)
+            err = float(wrap_pi(float(t["heading_rad"]) - s.heading_rad))
             omega = self.vehicle.gains.heading_k * err
             phi = math.atan(max(s.airspeed_mps, 1.0) * omega / G)
         return max(-lim, min(lim, phi))
@@ -1577,7 +1574,7 @@ class ArduPlane(Personality):
         if c == mavlink.MAV_CMD_NAV_LOITER_TURNS and on_circle:
             b = math.atan2(-de, -dn)
             if self._m_bearing is not None:
-                self._m_swept += abs(_wrap(b - self._m_bearing))
+                self._m_swept += abs(float(wrap_pi(b - self._m_bearing)))
             self._m_bearing = b
             if self._m_swept >= 2 * math.pi * max(0.0, it.params[0]):
                 self._reached.append(seq)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.core.frames import FT_M, LocalFrame
+from planner.core.frames import FT_M, LocalFrame, wrap_2pi, wrap_pi
 from planner.core.spec import InitialState, WindSpec
 
 #: JSBSim's gravity is ~9.82 m/s^2 near the ground; use the model's own value for bank commands.
@@ -490,9 +490,7 @@ class JsbsimVehicle:
             self._i_turn = min(max(self._i_turn + self.gains.turn_ki * e * dt, -0.1), 0.1)
             phi_c = math.atan(v * self._omega_c / self._g) + self._i_turn
         else:
-            err = (self._heading_c - self._n_psi.get_double_value() + math.pi) % (
-                2 * math.pi
-            ) - math.pi
+            err = float(wrap_pi(self._heading_c - self._n_psi.get_double_value()))
             omega = self.gains.heading_k * err
             phi_c = math.atan(v * omega / self._g)
         return min(max(phi_c, -lim), lim)
@@ -601,8 +599,8 @@ class JsbsimVehicle:
             lat_deg=lat,
             lon_deg=lon,
             alt_m=alt,
-            heading_rad=self._n_psi.get_double_value() % (2 * math.pi),
-            course_rad=math.atan2(ve, vn) % (2 * math.pi),
+            heading_rad=float(wrap_2pi(self._n_psi.get_double_value())),
+            course_rad=float(wrap_2pi(math.atan2(ve, vn))),
             airspeed_mps=self._n_vt.get_double_value() * FT_M,
             cas_mps=self._n_vc.get_double_value() * FT_M,
             groundspeed_mps=math.hypot(vn, ve),

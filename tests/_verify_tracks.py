@@ -12,6 +12,7 @@ import numpy as np
 
 from planner.core.airframes import airframe
 from planner.core.envelope import Envelope
+from planner.core.frames import wrap_pi
 from planner.core.plan import Plan, Track, VehiclePlan
 
 
@@ -39,7 +40,7 @@ def integrate(
         north[i] = north[i - 1] + dt / sub * np.sum(vi * np.cos(hi) + wind[0])
         east[i] = east[i - 1] + dt / sub * np.sum(vi * np.sin(hi) + wind[1])
         head[i] = head[i - 1] + dt * 0.5 * (w[i - 1] + w[i])
-    head = (head + math.pi) % (2 * math.pi) - math.pi
+    head = wrap_pi(head)
     return Track(
         t_s=np.arange(k) * dt,
         north_m=north,

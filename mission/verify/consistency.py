@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.core.envelope import Envelope
+from planner.core.frames import wrap_pi
 from planner.core.plan import Track
 
 FloatArray = NDArray[np.float64]
@@ -38,10 +39,6 @@ CONSISTENCY_UNITS: dict[str, str] = {"period": "s", "heading": "rad", "position"
 # --- kinematic consistency --------------------------------------------------------------------
 
 
-def _wrap(a: FloatArray) -> FloatArray:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 def consistency_residuals(
     env: Envelope, track: Track, dt_s: float, wind_ne: WindNE = (0.0, 0.0)
 ) -> dict[str, tuple[FloatArray, FloatArray]]:
@@ -53,7 +50,7 @@ def consistency_residuals(
     v = track.airspeed_mps
     res: dict[str, tuple[FloatArray, FloatArray]] = {}
     res["period"] = (np.abs(dt - dt_s), np.full(dt.shape, 1e-6 * dt_s))
-    dh = _wrap(np.diff(h))
+    dh = wrap_pi(np.diff(h))
     res["heading"] = (
         np.abs(dh - 0.5 * dt * (w[1:] + w[:-1])),
         env.turn_accel_max_rps2 * dt**2 / 4 + 1e-9,

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.core.envelope import Envelope
+from planner.core.frames import wrap_pi
 from planner.problems.circular_formation.orbit import FrameCircle, circle_clearance
 
 FloatArray = NDArray[np.float64]
@@ -87,7 +88,7 @@ class Limits:
         hh = np.concatenate([[prev[1]], psi])
         if np.any(np.abs(np.diff(vv)) > self.dv) or np.any(np.abs(np.diff(ww)) > self.dw):
             return False
-        dh = np.remainder(np.diff(hh) + math.pi, 2.0 * math.pi) - math.pi
+        dh = wrap_pi(np.diff(hh))
         return bool(np.all(np.abs(dh - 0.5 * self.dt * (ww[1:] + ww[:-1])) <= self.head))
 
 

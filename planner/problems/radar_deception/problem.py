@@ -332,7 +332,7 @@ class RadarDeceptionProblem(Problem[PhantomState]):
 
     def _goal_control(self, x: PhantomState) -> FloatArray:
         bearing = math.atan2(self.goal.east_m - x.east_m, self.goal.north_m - x.north_m)
-        err = (bearing - x.heading_rad + math.pi) % (2.0 * math.pi) - math.pi
+        err = float(wrap_pi(bearing - x.heading_rad))
         u_cap = 0.95 * self._turn_rate_max(x.airspeed_mps)
         jb = 0.5 * self.j_grid
         u_des = math.copysign(min(u_cap, math.sqrt(2.0 * jb * abs(err)), 0.5 * abs(err)), err)

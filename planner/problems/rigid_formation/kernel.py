@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.core.frames import wrap_pi
 from planner.core.virtual_structure import VSState, blend, member_motion, rigid_motion
 from planner.problems.rigid_formation.setup import FormationSetup
 
@@ -322,7 +323,7 @@ class Kernel:
         u, bb = seq["u"], seq["B"]
         dpsi = u[:, :-1] * dt + (0.5 * dt * dt) * bb[:, :-1]
         np.subtract(ang[:, :, 1:], ang[:, :, :-1], out=dh[:, :, 1:])
-        dh = np.remainder(dh + math.pi, 2.0 * math.pi) - math.pi
+        dh = wrap_pi(dh)
         dh[:, :, 1:] += dpsi
         w_prev = np.empty_like(w)
         w_prev[:, :, 0] = tab.last_w[rows][:, None]

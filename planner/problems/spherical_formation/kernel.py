@@ -22,11 +22,6 @@ FloatArray = NDArray[np.float64]
 GUARD = 0.0
 
 
-def wrap_angle(a: float) -> float:
-    """``a`` (rad) wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class Limits:
     """One envelope's limits, guarded (shrunk by :data:`GUARD`), as floats."""
 

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.core.frames import wrap_pi
 from planner.core.plan import Plan, VehiclePlan, closest_approach
 from planner.engine.problem import InfeasibleStartError
 from planner.problems.spherical_formation.setup import LEADER, SphereSetup
@@ -133,10 +134,10 @@ def formation_metrics(setup: SphereSetup, agents: Sequence[SphereAgent]) -> dict
     form = np.zeros(t.size)
     for i in range(n):
         for j in range(i + 1, n):
-            d = (rel[i] - rel[j] + np.pi) % (2 * np.pi) - np.pi
+            d = wrap_pi(rel[i] - rel[j])
             form = np.maximum(form, np.abs(d))
     psi0 = setup.leader_phase + setup.leader_rate * t
-    lead = np.max(np.abs((rel - psi0[None] + np.pi) % (2 * np.pi) - np.pi), axis=0)
+    lead = np.max(np.abs(wrap_pi(rel - psi0[None])), axis=0)
     cn, ce, cu = setup.centre
     pn = np.stack([x[:, 1] for x in arrs]) - cn
     pe = np.stack([x[:, 2] for x in arrs]) - ce

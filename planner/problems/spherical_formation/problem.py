@@ -74,6 +74,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.core.frames import wrap_pi
 from planner.core.plan import Plan, Track
 from planner.core.spec import MissionSpec
 from planner.engine.problem import Agent, AgentReply, InfeasibleStartError, Problem, RunResult
@@ -83,7 +84,6 @@ from planner.problems.spherical_formation.kernel import (
     flyable_rate_band,
     rate_band,
     seq_ok,
-    wrap_angle,
 )
 from planner.problems.spherical_formation.network import (
     DelayedNetwork,
@@ -264,7 +264,7 @@ class SphereAgent(Agent[LeaderState]):
         rn, re = (dn / rho, de / rho) if rho > 1e-9 else (1.0, 0.0)
         th = math.atan2(de, dn)
         if self.setup.controller == "delay_aware":
-            err = wrap_angle(th - self.psi_r)
+            err = float(wrap_pi(th - self.psi_r))
             rate = rate - self.gains.k_theta * err
         gt = self.R * rate
         gr = -self.gains.k_radial * (rho - self.R)
@@ -283,8 +283,8 @@ class SphereAgent(Agent[LeaderState]):
         t = shared.t_s
         h_des, vh_des, gn, ge = self._air_wanted(self.n, self.e, self.u, t, rate)
         h_nxt, _, _, _ = self._air_wanted(self.n + gn * dt, self.e + ge * dt, self.u, t + dt, rate)
-        w_ff = wrap_angle(h_nxt - h_des) / dt
-        eh = wrap_angle(h_des - self.h)
+        w_ff = float(wrap_pi(h_nxt - h_des)) / dt
+        eh = float(wrap_pi(h_des - self.h))
         alpha = 0.5 * env.turn_accel_max_rps2
         w_des = w_ff + math.copysign(
             min(self.gains.k_heading * abs(eh), math.sqrt(2 * alpha * abs(eh))), eh
@@ -367,7 +367,7 @@ class SphereAgent(Agent[LeaderState]):
         self.n += 0.5 * dt * (gn0 + vh1 * math.cos(self.h) + wn1)
         self.e += 0.5 * dt * (ge0 + vh1 * math.sin(self.h) + we1)
         th = math.atan2(self.e - self.ce, self.n - self.cn)
-        self.theta += wrap_angle(th - self.theta)
+        self.theta += float(wrap_pi(th - self.theta))
         if self.setup.controller == "delay_aware":
             self.psi_r += rate * dt
         else:
