@@ -418,6 +418,17 @@ def _check_extras(c: _Checker, extras: dict[str, Any], ids: list[str], n: int) -
                     c.number(slot, (*loc, "offsets", vid), "right_m")
 
 
+def field_lines(text: str) -> dict[tuple[str, ...], int]:
+    """The 1-based line where each node of a (syntactically valid) plan JSON ``text`` starts, by
+    field path (object keys, list indices as strings), for locating problems found later
+    (``skyform verify``).
+
+    Args:
+        text: the plan file's JSON text.
+    """
+    return _Located(text).lines
+
+
 def parse_plan(text: str, name: str = "<plan>") -> Plan:
     """Decode and check plan JSON ``text`` (``name`` labels the messages).
 

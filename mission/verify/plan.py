@@ -519,10 +519,10 @@ def _with_line(path: str, p: Problem) -> Problem:
         return p
     try:
         from mission.loader import line_of
-        from mission.planfile import _Located  # the plan reader's node locator
+        from mission.planfile import field_lines
 
         with open(path, encoding="utf-8") as f:
-            lines = _Located(f.read()).lines
+            lines = field_lines(f.read())
         return Problem(p.file, line_of(lines, tuple(p.field.split("."))), p.field, p.message)
     except Exception:  # a line number is a convenience; the field path still locates it
         return p
