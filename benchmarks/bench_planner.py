@@ -54,16 +54,10 @@ GOAL_RTF = 10_000.0
 
 
 def _plan_spec(spec: MissionSpec, distributed: bool = True) -> Plan:
-    """Plan any mission type: the generate registry, else the radar-deception entry point."""
+    """Plan any registered mission type (planner.engine.registry; KeyError for an unknown one)."""
     from planner.engine import registry as generate
 
-    if spec.task.get("type") in generate.BUILDERS:
-        return generate.plan_mission(spec, distributed=distributed)
-    if spec.task.get("type") == "radar_deception":
-        from planner.problems.radar_deception.problem import plan_radar_deception
-
-        return plan_radar_deception(spec, distributed=distributed)
-    raise KeyError(f"no planner for mission type {spec.task.get('type')!r}")
+    return generate.plan_mission(spec, distributed=distributed)
 
 
 def _violations(plan: Plan) -> tuple[int, int]:

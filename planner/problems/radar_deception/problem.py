@@ -462,12 +462,6 @@ class DeceptionResult:
     problem: RadarDeceptionProblem
 
 
-def plan_radar_deception(spec: MissionSpec, distributed: bool = True) -> Plan:
-    """Plan a ``radar_deception`` mission: the :class:`~planner.core.plan.Plan` (see
-    :func:`solve`)."""
-    return solve(spec, distributed=distributed).plan
-
-
 def solve(spec: MissionSpec, distributed: bool = True) -> DeceptionResult:
     """Plan a ``radar_deception`` mission with the distributed engine (or centralised).
 
