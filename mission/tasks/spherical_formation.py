@@ -54,7 +54,7 @@ class Communication(StrictModel):
 
 class SphereGains(StrictModel):
     """Formation and guidance gains (1/s); defaults in
-    planner.problems.spherical_formation.problem.Gains."""
+    planner.problems.spherical_formation.setup.Gains."""
 
     k: Positive | None = None
     k_theta: Positive | None = None
@@ -121,7 +121,7 @@ class SphericalFormation(MissionTask):
             else:
                 good.append((index[a], index[b]))
             seen.add((a, b))
-        from planner.problems.spherical_formation.problem import spanning_tree_problems
+        from planner.problems.spherical_formation.network import spanning_tree_problems
 
         cut = spanning_tree_problems(len(ids), good)
         if cut and not missing:
