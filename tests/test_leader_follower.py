@@ -624,3 +624,38 @@ def test_distributed_and_centralised_plans_are_identical():
         for name in ("north_m", "east_m", "airspeed_mps", "turn_rate_rps", "heading_rad"):
             assert np.array_equal(getattr(va.track, name), getattr(vb.track, name))
     assert a.extras["leader_follower"]["graphs"] == b.extras["leader_follower"]["graphs"]
+
+
+def test_a_vehicle_lost_in_a_left_turn_loiters_counter_clockwise(tmp_path):
+    """The example mirrored (a 90 degree left turn): the leader cut mid-turn loiters on the
+    circle the bridge would command, counter-clockwise, centred one radius to the left of its
+    course where it was lost (a clockwise circle joined from a left turn is the bank reversal
+    that made real ArduPlane capture inside r_min, issue 11)."""
+    import yaml
+
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    for v in doc["vehicles"]:
+        v["initial"]["east_m"] = -v["initial"]["east_m"]
+        v["initial"]["heading_deg"] = -v["initial"].get("heading_deg", 0.0) % 360.0
+    m = doc["mission"]
+    for w in m["waypoints"]:
+        w["east_m"] = -w["east_m"]
+    for o in m["offsets"].values():
+        o["right_m"] = -o["right_m"]
+    m["losses"] = []
+    path = tmp_path / "mirrored.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    spec = load_mission(path)
+    plan = plan_mission(spec, distributed=False)
+    ctl = controller_from_plan(plan, spec)
+    t, cmds, pos, hdg, _graphs = _fly(spec, ctl, (120.0, 0), 270.0)
+    assert _violations(spec, t, cmds) == 0
+    k_cut = int(np.searchsorted(t, 120.0))
+    r, _ = loiter_radius(spec.vehicles[0].envelope, 40.0)
+    h = hdg[k_cut, 0]
+    centre = pos[k_cut, 0, :2] - r * np.array([-np.sin(h), np.cos(h)])  # left of the course
+    tail = t >= t[-1] - 60.0
+    d = np.hypot(*(pos[tail, 0, :2] - centre).T)
+    assert np.all(np.abs(d - r) < 0.1 * r), (d.min(), d.max(), r)
+    turn = np.diff(np.unwrap(hdg[tail, 0]))
+    assert np.all(turn < 0)  # counter-clockwise: the heading only decreases

@@ -94,7 +94,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from planner.core.envelope import Envelope
 from planner.core.frames import wrap_pi
-from planner.core.loiter import safe_loiter_plan, tangent_loiter_centre
+from planner.core.loiter import loiter_direction_ccw, safe_loiter_plan, tangent_loiter_centre
 from planner.core.plan import Plan, Track, VehiclePlan, closest_approach
 from planner.core.quadrature import GL8_NODES, GL8_WEIGHTS
 from planner.core.spec import MissionSpec
@@ -634,7 +634,8 @@ class LeaderFollowerController:
         self.n = len(self.envs)
         self.wind = virtual_leader.wind_ne
         self._last: list[Setpoint | None] = [None] * self.n
-        self._loiter: dict[int, tuple[float, float, float, float, float]] = {}  # n, e, r, v, up
+        #: n, e, r, v, up, side (+1 clockwise, -1 counter-clockwise) of each lost vehicle's loiter
+        self._loiter: dict[int, tuple[float, float, float, float, float, float]] = {}
         self.graph: ControlGraph | None = None
         self.graph_log: list[tuple[float, ControlGraph]] = []
         self._root_hint: int | None = None
@@ -841,30 +842,33 @@ class LeaderFollowerController:
         return float(sol[0]), float(sol[1])
 
     def _loiter_law(self, k: int, s: FlightState) -> tuple[float, float]:
-        """The failsafe's clockwise loiter, joined on a tangent where ``k`` was lost: the same
-        circle the bridge commands (:func:`planner.core.loiter.tangent_loiter_centre`), without
-        the bridge's dead-reckoning delay since this model starts the loiter at once."""
+        """The failsafe's loiter, joined on a tangent where ``k`` was lost and circling the way
+        it turned then: the same circle the bridge commands
+        (:func:`planner.core.loiter.tangent_loiter_centre`, :func:`loiter_direction_ccw`),
+        without the bridge's dead-reckoning delay since this model starts the loiter at once."""
         if k not in self._loiter:
             r, v = loiter_radius(self.envs[k], s.airspeed_mps, self.gains.loiter_radius_factor)
+            ccw = loiter_direction_ccw(s.turn_rate_rps, s.airspeed_mps, self.envs[k].g_mps2, False)
             cn, ce = tangent_loiter_centre(
-                s.north_m, s.east_m, s.heading_rad, s.airspeed_mps, s.turn_rate_rps, r, 0.0
+                s.north_m, s.east_m, s.heading_rad, s.airspeed_mps, s.turn_rate_rps, r, 0.0, ccw
             )
-            self._loiter[k] = (cn, ce, r, v, s.up_m)
-        cn, ce, r, v, _ = self._loiter[k]
+            self._loiter[k] = (cn, ce, r, v, s.up_m, -1.0 if ccw else 1.0)
+        cn, ce, r, v, _, side = self._loiter[k]
         dn, de = s.north_m - cn, s.east_m - ce
         d = math.hypot(dn, de)
         if d < 1e-6:
             en, ee = math.cos(s.heading_rad), math.sin(s.heading_rad)
         else:
             en, ee = dn / d, de / d
-        chi_t = math.atan2(en, -ee)  # tangent of a clockwise circle: centre on the right
-        chi = chi_t + max(-0.6, min(0.6, self.gains.k_loiter_per_m * (d - r)))
+        # tangent of the circle: clockwise (side +1) has its centre on the right
+        chi_t = math.atan2(side * en, -side * ee)
+        chi = chi_t + side * max(-0.6, min(0.6, self.gains.k_loiter_per_m * (d - r)))
         # wind triangle: the air heading whose ground track has course chi
         un, ue = math.cos(chi), math.sin(chi)
         cross = -self.wind[0] * ue + self.wind[1] * un
         head = chi - math.asin(max(-0.9, min(0.9, cross / v)))
         gs = math.sqrt(max(v * v - cross * cross, 0.0)) + self.wind[0] * un + self.wind[1] * ue
-        w = gs / r + self.gains.k_heading_per_s * float(wrap_pi(head - s.heading_rad))
+        w = side * gs / r + self.gains.k_heading_per_s * float(wrap_pi(head - s.heading_rad))
         return v, w
 
 
