@@ -11,21 +11,23 @@ The turn rate lives on an integer grid: ``B = q delta`` and ``U = m delta dt`` w
 jerk is thus limited and a member ``a`` ahead of the centre sees its turn rate step by at most
 about ``a V delta / V_i^2`` between steps (``delta`` keeps this well inside its limits).
 
-Backup law (candidate 0, a state feedback): ``A = 0``; ``q`` by :func:`turn_law`, which stops
-the turn (``m = q = 0``) as fast as the jerk limit allows, exactly, in integer arithmetic; for a
-shape change ``C = -min(s', gamma dt) / dt`` (the change freezes).  Once ``U = 0`` and
-``s' = 0`` every member flies straight at the structure speed ``V``; if ``V`` is inside every
-member's band this is admissible forever.
+Backup law (candidate 0, a state feedback): ``A = 0``; ``q`` by
+:func:`~planner.problems.rigid_formation.kernel.turn_law`, which stops the turn (``m = q = 0``)
+as fast as the jerk limit allows, exactly, in integer arithmetic; for a shape change
+``C = -min(s', gamma dt) / dt`` (the change freezes).  Once ``U = 0`` and ``s' = 0`` every member
+flies straight at the structure speed ``V``; if ``V`` is inside every member's band this is
+admissible forever.
 
 An agent accepts a candidate only if its member's sample under it is admissible (speed band with
 stall at the load factor, bank, radius, the rate limits against its previous sample, and the
 kinematic consistency ``skyform verify`` checks: heading increment = trapezoid of turn rates
 within ``turn_accel_max dt^2 / 4``) **and** the backup from the resulting state, simulated
 exactly at the sample period, keeps it so until that straight steady state.  This is the
-recursive-feasibility condition of :mod:`planner.engine.problem`.  Margins are shrunk by
-:data:`GUARD`
-(relative) so float rounding between the verified and the flown sequences cannot matter (the
-turn rate, on the integer grid, is reproduced exactly).
+recursive-feasibility condition of :mod:`planner.engine.problem`; the check is
+:class:`planner.problems.rigid_formation.kernel.Kernel`.  Margins are shrunk by
+:data:`~planner.problems.rigid_formation.kernel.GUARD` (relative) so float rounding between the
+verified and the flown sequences cannot matter (the turn rate, on the integer grid, is
+reproduced exactly).
 
 Team goal: waypoint guidance (head for the next waypoint with wind correction, speed to cruise)
 as nominal rates; the candidates are the backup, ``q - 1, q, q + 1`` times ``A`` in
