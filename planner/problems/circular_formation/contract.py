@@ -24,6 +24,8 @@ ComplexArray = NDArray[np.complex128]
 
 #: Relative shrink of every limit in the agents' checks (float rounding, never physics).
 GUARD = 1e-7
+#: Margin (fraction) of the analytic forever-checks of holding circles and orbits.
+FOREVER_GUARD = 0.02
 #: Terminal samples are evaluated in aligned chunks of this many samples (cached, bit-exact).
 CHUNK = 512
 
