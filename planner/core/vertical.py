@@ -19,7 +19,9 @@ verify`` checks).
 
 It changes nothing horizontally: the planar plan keeps its guarantees, and the 3-D
 load factor (turn plus pull-up, :func:`planner.core.envelope.admissibility_3d`) is checked on the
-result by the caller, who retries with a smaller ``fraction`` when a sample fails.
+result by the caller (the formation problems:
+:func:`planner.problems.rigid_formation.output.climb_offsets`), who retries with a smaller
+``fraction`` when a sample fails.
 """
 
 from __future__ import annotations
