@@ -34,9 +34,6 @@ from mission.loader import NodePath, YamlDocument, field_path, line_of, load_yam
 from mission.tasks import TASKS
 from mission.tasks.base import (
     ENVELOPE_REQUIRED,
-    # temporary: mission/verify/plan.py (split by another change right now) still imports it
-    # from here; the next commit points it at mission.tasks.base and drops it here
-    MIN_SLOT_SPACING_M,  # noqa: F401
     EnvelopeIn,
     Finite,
     Found,

@@ -6,11 +6,15 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import pytest
+
 from mission.controllers import flight_controller
 from mission.schema import load_mission
 from mission.tasks import TASKS
 from mission.tasks.base import MissionTask
 from mission.tasks.leader_follower import LeaderFollower, LeaderFollowerFlight
+from mission.verify.mission_rows import mission_rows
+from planner.core.plan import Track
 from planner.engine.registry import plan_mission
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -41,3 +45,32 @@ def test_other_types_are_flown_by_trackers():
     # a type the registry does not know (a plan read from elsewhere): trackers, no crash
     other = dataclasses.replace(spec, task={**spec.task, "type": "not_a_type"})
     assert flight_controller(other, plan) is None
+
+
+@pytest.mark.parametrize(
+    ("example", "rows"),
+    [
+        ("formation_c172p_4.yaml", {"slot_spacing", "slot_distance"}),
+        ("reconfiguration_6.yaml", {"slot_spacing"}),
+        ("leader_follower_c172p_5.yaml", {"slot_spacing"}),
+        ("corridor_c172p_4.yaml", {"corridor", "spacing"}),
+        ("radar_deception_4.yaml", {"los", "between"}),
+        ("circular_c172p_6.yaml", set()),
+    ],
+)
+def test_verifier_takes_each_types_rows_from_its_task_module(example, rows):
+    """``skyform verify``'s mission rows of a plan are its type's ``plan_rows`` (the task
+    module recognises its plans), and no type ranked before it claims the plan."""
+    spec = load_mission(EXAMPLES / example)
+    plan = plan_mission(spec, distributed=False)
+    phantom = Track.from_dict(plan.extras["phantom"]) if "phantom" in plan.extras else None
+    task = TASKS[spec.task["type"]]
+    got = mission_rows(plan, phantom)
+    assert {w.name for ws in got.values() for w in ws} == rows
+    if rows:
+        assert task.plan_rows(plan, phantom) == got
+        assert set(got) <= {v.id for v in plan.vehicles} and got
+    else:
+        assert task.plan_rows(plan, phantom) is None
+    before = [t for t in TASKS.values() if t.plan_rows_rank < task.plan_rows_rank]
+    assert all(t.plan_rows(plan, phantom) is None for t in before)

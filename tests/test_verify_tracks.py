@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mission.schema import load_mission
-from mission.verify.plan import LOS_TOL_RAD
+from mission.tasks.radar_deception import LOS_TOL_RAD
 from mission.verify.tracks import (
     altitude_error,
     formation_error,

@@ -18,7 +18,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from planner.core.envelope import Envelope
 
 if TYPE_CHECKING:
-    from planner.core.plan import Plan
+    from mission.verify.verdict import Worst
+    from planner.core.plan import Plan, Track
     from planner.core.spec import MissionSpec
 
 #: Problems found by a check: (node path in the file, message).
@@ -215,10 +216,13 @@ class MissionTask(StrictModel):
             speed bands must overlap).
         varying_wind: its planner uses the time-varying wind and the altitude shear
             (:class:`planner.core.wind.WindField`); the others plan with the steady part only.
+        plan_rows_rank: the order in which ``skyform verify`` asks the types' :meth:`plan_rows`
+            (lowest first; the first that recognises a plan decides).
     """
 
     formation: ClassVar[bool] = False
     varying_wind: ClassVar[bool] = False
+    plan_rows_rank: ClassVar[int] = 9
 
     dt_s: Annotated[float, Field(ge=DT_MIN_S, le=2.0)]
     duration_max_s: Annotated[float, Field(gt=0, le=86400)]
@@ -291,6 +295,18 @@ class MissionTask(StrictModel):
         return self.model_dump()
 
     @classmethod
+    def plan_rows(cls, plan: Plan, phantom: Track | None) -> dict[str, list[Worst]] | None:
+        """``skyform verify``'s mission-constraint rows per vehicle id when ``plan`` is one of
+        this type's plans (recognised by its extras: plans do not name their type), else None
+        (the default: the type adds no rows).
+
+        Args:
+            plan: the plan.
+            phantom: the plan's phantom track, None when it has none.
+        """
+        return None
+
+    @classmethod
     def flight_controller(cls, spec: MissionSpec, plan: Plan) -> FlightController | None:
         """The per-step controller that flies this type (None: one tracker per vehicle along
         its planned track).
@@ -303,13 +319,28 @@ class MissionTask(StrictModel):
 
 
 class FormationTask(MissionTask):
-    """Base of the formations flown through waypoints at a cruise speed."""
+    """Base of the formations flown through waypoints at a cruise speed (their plans carry
+    their slots: ``offsets`` or ``shapes``)."""
 
     formation: ClassVar[bool] = True
+    plan_rows_rank: ClassVar[int] = 2
 
     cruise_mps: Positive
     acceptance_radius_m: Positive
     waypoints: Annotated[list[FormationWaypoint], Field(min_length=1)]
+
+    @classmethod
+    def plan_rows(cls, plan: Plan, phantom: Track | None) -> dict[str, list[Worst]] | None:
+        """Slot spacing and rigid slot distances of a formation plan
+        (:func:`mission.tasks.slots.slot_rows`), None when it has no formation block or shapes.
+
+        Args:
+            plan: the plan.
+            phantom: its phantom track (unused).
+        """
+        from mission.tasks.slots import slot_rows  # it builds on this module
+
+        return slot_rows(plan)
 
 
 class FlightController(Protocol):

@@ -5,9 +5,16 @@ from __future__ import annotations
 
 from typing import Annotated, Any, ClassVar, Literal
 
+import numpy as np
+from numpy.typing import NDArray
 from pydantic import Field
 
 from mission.tasks.base import Found, MissionTask, Point2, Positive, StrictModel
+from mission.verify.mission_rows import residual_row
+from mission.verify.verdict import Worst
+from planner.core.plan import Plan, Track
+
+FloatArray = NDArray[np.float64]
 
 
 class CorridorKnot(StrictModel):
@@ -58,6 +65,7 @@ class ConstraintCorridor(MissionTask):
     """Each vehicle follows its own path within path-dependent bounds (seed 002)."""
 
     formation: ClassVar[bool] = True
+    plan_rows_rank: ClassVar[int] = 1
 
     type: Literal["constraint_corridor"]
     cruise_mps: Positive
@@ -111,3 +119,73 @@ class ConstraintCorridor(MissionTask):
                         found.append(((*loc, "between"), msg))
             found += _check_knots((*loc, "bounds"), sp.bounds)
         return found
+
+    @classmethod
+    def plan_rows(cls, plan: Plan, phantom: Track | None) -> dict[str, list[Worst]] | None:
+        """``corridor`` and ``spacing`` rows for a plan with a ``corridor`` block, else None.
+
+        Args:
+            plan: the plan.
+            phantom: its phantom track (unused).
+        """
+        if isinstance(plan.extras.get("corridor"), dict):
+            return _corridor_rows(plan)
+        return None
+
+
+def _polyline_distance(n: FloatArray, e: FloatArray, pts: FloatArray) -> FloatArray:
+    """Distance from points to a polyline whose last leg continues straight beyond its end."""
+    best = np.full(n.shape, np.inf)
+    for k in range(len(pts) - 1):
+        a, d = pts[k], pts[k + 1] - pts[k]
+        t = ((n - a[0]) * d[0] + (e - a[1]) * d[1]) / max(float(d @ d), 1e-300)
+        t = np.maximum(t, 0.0) if k == len(pts) - 2 else np.clip(t, 0.0, 1.0)
+        best = np.minimum(best, np.hypot(n - a[0] - t * d[0], e - a[1] - t * d[1]))
+    return best
+
+
+def _corridor_rows(plan: Plan) -> dict[str, list[Worst]]:
+    """Constraint corridor (seed 002): each vehicle's distance to its own path against the
+    path-dependent bound, and each bounded neighbour distance (reported on the pair's first
+    vehicle) inside its band, at the path parameter of every sample (``corridor.reference``)."""
+    cor = plan.extras.get("corridor")
+    try:
+        s = np.asarray(cor["reference"]["s_m"], dtype=float)
+        t_ref = np.asarray(cor["reference"]["t_s"], dtype=float)
+        by_vehicle = cor["bounds"].get("corridor_by_vehicle") or {}
+        widths = {
+            vid: np.interp(s, [k["s_m"] for k in kn], [k["half_width_m"] for k in kn])
+            for vid, kn in {
+                v.id: by_vehicle.get(v.id, cor["bounds"]["corridor"]) for v in plan.vehicles
+            }.items()
+        }
+        paths = {
+            vid: np.array([[p["north_m"], p["east_m"]] for p in pts], dtype=float)
+            for vid, pts in cor["paths"].items()
+        }
+        spacing = [
+            (
+                str(sp["between"][0]),
+                str(sp["between"][1]),
+                np.interp(s, [k["s_m"] for k in sp["knots"]], [k["min_m"] for k in sp["knots"]]),
+                np.interp(s, [k["s_m"] for k in sp["knots"]], [k["max_m"] for k in sp["knots"]]),
+            )
+            for sp in cor["bounds"]["spacing"]
+        ]
+    except (KeyError, TypeError, ValueError, IndexError):
+        return {}
+    tracks = {v.id: v.track for v in plan.vehicles}
+    out: dict[str, list[Worst]] = {}
+    for vid, tr in tracks.items():
+        if vid not in paths or tr.t_s.shape != t_ref.shape or len(paths[vid]) < 2:
+            continue
+        d = _polyline_distance(tr.north_m, tr.east_m, paths[vid])
+        out[vid] = [residual_row("corridor", tr.t_s, d, widths[vid] + 1e-9, as_margin=True)]
+    for a, b, lo, hi in spacing:
+        if a not in tracks or b not in tracks or tracks[a].t_s.shape != t_ref.shape:
+            continue
+        ta, tb = tracks[a], tracks[b]
+        d = np.hypot(ta.north_m - tb.north_m, ta.east_m - tb.east_m)
+        row = residual_row("spacing", ta.t_s, np.maximum(lo - d, d - hi), 1e-9, as_margin=True)
+        out.setdefault(a, []).append(row)
+    return out

@@ -4,8 +4,9 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
+import numpy as np
 from pydantic import Field
 
 from mission.tasks.base import (
@@ -19,7 +20,15 @@ from mission.tasks.base import (
     check_envelope,
     si_envelope,
 )
+from mission.verify.mission_rows import residual_row
+from mission.verify.tracks import line_of_sight
+from mission.verify.verdict import Worst
 from planner.core.envelope import Envelope
+from planner.core.plan import Plan, Track
+
+#: Line-of-sight tolerance of ``skyform verify``: angle between radar->vehicle and
+#: radar->phantom (0.3 mm at 30 km), rad.
+LOS_TOL_RAD = 1e-8
 
 
 class Phantom(StrictModel):
@@ -43,6 +52,8 @@ class Goal(StrictModel):
 
 class RadarDeception(MissionTask):
     """Steer a phantom seen by one radar per vehicle to a goal."""
+
+    plan_rows_rank: ClassVar[int] = 0
 
     type: Literal["radar_deception"]
     phantom: Phantom
@@ -91,3 +102,55 @@ class RadarDeception(MissionTask):
         ph["heading_rad"] = math.radians(ph.pop("heading_deg"))
         ph["envelope"] = Envelope(**si_envelope(self.phantom.envelope.given()))
         return d
+
+    @classmethod
+    def plan_rows(cls, plan: Plan, phantom: Track | None) -> dict[str, list[Worst]] | None:
+        """Line of sight and ``between`` per vehicle for a plan with a phantom or radars
+        (skipped rows, not ok, when it lacks either), else None.
+
+        Args:
+            plan: the plan.
+            phantom: its phantom track, None when it has none.
+        """
+        if phantom is not None or "radars" in plan.extras:
+            return _radar_rows(plan, phantom)
+        return None
+
+
+def _radar_rows(plan: Plan, phantom: Track | None) -> dict[str, list[Worst]]:
+    """Per vehicle: ``los`` (angle between radar->vehicle and radar->phantom within
+    :data:`LOS_TOL_RAD`) and ``between`` (strictly between its radar and the phantom)."""
+    radars = plan.extras.get("radars")
+    why = ""
+    if phantom is None:
+        why = "the plan has radars but no phantom track"
+    elif radars is None:
+        why = "the plan has a phantom but no radars block"
+    elif not isinstance(radars, list) or len(radars) != len(plan.vehicles):
+        why = "the plan's radars block is not one {north_m, east_m, up_m} per vehicle"
+    if why:
+        return {
+            v.id: [Worst.skipped("los", why), Worst.skipped("between", why)] for v in plan.vehicles
+        }
+    assert phantom is not None and isinstance(radars, list)
+    out: dict[str, list[Worst]] = {}
+    for v, rd in zip(plan.vehicles, radars, strict=True):
+        try:
+            radar = (float(rd["north_m"]), float(rd["east_m"]), float(rd["up_m"]))
+        except (KeyError, TypeError, ValueError):
+            why = "its radar is not {north_m, east_m, up_m}"
+            out[v.id] = [Worst.skipped("los", why), Worst.skipped("between", why)]
+            continue
+        t, ang, lam = line_of_sight(radar, v.track, phantom)
+        if t.size == 0:
+            why = "no sample time in common with the phantom"
+            out[v.id] = [Worst.skipped("los", why), Worst.skipped("between", why)]
+            continue
+        out[v.id] = [
+            residual_row("los", t, ang, LOS_TOL_RAD),
+            # margin min(lam, 1 - lam) > 0: strictly between the radar and the phantom
+            residual_row(
+                "between", t, np.maximum(-lam, lam - 1.0), 0.0, strict=True, as_margin=True
+            ),
+        ]
+    return out
