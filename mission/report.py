@@ -35,7 +35,7 @@ from matplotlib.figure import Figure
 from mission.atomic import write_bytes, write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION
 from mission.flight import FlightRecord
-from mission.verify.flown import ComplianceLimits, FlownSeries, verify_flight
+from mission.verify.flown import ComplianceLimits, FlownSeries, vehicle_limits, verify_flight
 from mission.verify.tracks import formation_error, los_residual
 from planner.core.envelope import Envelope, admissibility
 from planner.core.plan import Plan, Track
@@ -51,22 +51,22 @@ def _f(x: float | None) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
 
-def compliance_limits(airframe: str, env: Envelope) -> Any:
-    """Flown-compliance limits of a vehicle: the airframe's (alpha at CLmax included), or the
-    plan's envelope when the mission changed it (custom airframes: no alpha check)."""
+def compliance_limits(airframe: str, env: Envelope) -> ComplianceLimits:
+    """Flown-compliance limits of a vehicle (:func:`mission.verify.flown.vehicle_limits`): the
+    airframe's (alpha at CLmax included), or the plan's envelope when the mission changed it
+    (custom airframes: no alpha check).
+
+    Args:
+        airframe: the vehicle's airframe name.
+        env: its envelope in the plan.
+    """
     from sim.envelope_derive import airframe_limits
 
     try:
-        lim = ComplianceLimits.from_envelope(*airframe_limits(airframe))
+        known: tuple[Envelope, float] | None = airframe_limits(airframe)
     except KeyError:
-        return ComplianceLimits.from_envelope(env)
-    if (
-        lim.v_stall_mps != env.v_stall_mps
-        or lim.r_min_m != env.r_min_m
-        or lim.bank_max_rad != env.bank_max_rad
-    ):
-        lim = ComplianceLimits.from_envelope(env, lim.alpha_clmax_rad)
-    return lim
+        known = None
+    return vehicle_limits(env, known)
 
 
 @dataclass(frozen=True)

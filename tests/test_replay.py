@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import socket
@@ -97,6 +98,29 @@ def test_replay_rebuilds_tracks_and_compares_with_the_plan(flight):
     assert (out / "replay.png").stat().st_size > 10_000
     txt = _cli(str(d / "flight.tlog"), "--plan", str(d / "plan.json"))
     assert txt.returncode == 0 and "pairwise-distance RMS" in txt.stdout
+
+
+def test_replay_judges_the_bank_against_the_plans_envelope(flight, tmp_path):
+    """A plan whose envelope lowers only the bank limit is judged by that limit, as ``skyform
+    sim`` judges it (replay used the airframe's default bank limit unless the stall speed or
+    the minimum radius differed too)."""
+    d, plan = flight
+    low = math.radians(20.0)
+    vehicles = [
+        dataclasses.replace(vp, envelope=dataclasses.replace(vp.envelope, bank_max_rad=low))
+        for vp in plan.vehicles
+    ]
+    write_plan(tmp_path / "plan.json", Plan(plan.mission, plan.origin, plan.dt_s, vehicles))
+    r = _cli(str(d / "flight.tlog"), "--plan", str(tmp_path / "plan.json"), "--json")
+    assert r.returncode in (0, 1), r.stderr
+    rep = json.loads(r.stdout)
+    fl = load_flight(d / "flight.tlog", plan.origin)
+    for vp in plan.vehicles:
+        ft = fl.tracks[vp.sysid]
+        roll = np.abs(ft.roll_rad[np.isfinite(ft.roll_rad)])
+        bank = rep["compliance"]["vehicles"][vp.id]["checks"]["bank"]
+        tol = math.radians(3.0)  # ComplianceLimits.bank_tol_rad
+        assert bank["worst_margin"] == pytest.approx(low + tol - float(roll.max()), abs=1e-9)
 
 
 def test_replay_restreams_to_a_ground_station(flight):

@@ -31,8 +31,9 @@ from autopilot_bridge.replay import Flight, load_flight, restream, tracks_by_id
 from autopilot_bridge.tlog import TlogError
 from mission.atomic import write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION, InputError, Problem
-from mission.verify.flown import ComplianceLimits, FlownSeries, verify_flight
+from mission.verify.flown import FlownSeries, vehicle_limits, verify_flight
 from mission.verify.tracks import altitude_error, formation_error, los_residual
+from planner.core.envelope import Envelope
 from planner.core.plan import Plan
 
 
@@ -111,11 +112,10 @@ def _compliance(plan: Plan | None, flight: Flight, ids: dict[int, str]) -> Flown
             skipped[vp.id] = f"not applied: only {len(ft.track)} position sample(s) in the log"
             continue
         try:
-            lim = ComplianceLimits.from_envelope(*airframe_limits(vp.airframe))
-            if lim.v_stall_mps != vp.envelope.v_stall_mps or lim.r_min_m != vp.envelope.r_min_m:
-                lim = ComplianceLimits.from_envelope(vp.envelope, lim.alpha_clmax_rad)
+            known: tuple[Envelope, float] | None = airframe_limits(vp.airframe)
         except KeyError:  # custom airframe: the plan's envelope, no alpha check
-            lim = ComplianceLimits.from_envelope(vp.envelope)
+            known = None
+        lim = vehicle_limits(vp.envelope, known)
         tr = ft.track
         wn, we = ft.wind_ne_mps
         series = FlownSeries.from_arrays(

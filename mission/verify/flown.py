@@ -51,11 +51,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.core.envelope import Envelope
+from planner.core.envelope import G0_MPS2, Envelope
 from planner.core.frames import LocalFrame
 
 FloatArray = NDArray[np.float64]
-G_MPS2 = 9.80665
 EXIT_COMPLIANT = 0
 EXIT_VIOLATION = 1
 #: Smallest fraction of the samples a required check must see (finite inputs) to count as applied.
@@ -232,7 +231,7 @@ class ComplianceLimits:
     sink_mps: float = 1.0
     elevator_full: float = -0.95
     sink_duration_s: float = 3.0
-    g_mps2: float = G_MPS2
+    g_mps2: float = G0_MPS2
     v_min_mps: float = 0.0
 
     @classmethod
@@ -519,3 +518,28 @@ def verify_flight(series: FlownSeries, limits: ComplianceLimits) -> ComplianceRe
     }
     required = tuple(n for n in why if n in checks)
     return ComplianceResult(checks, float(t[0]), float(t[-1]), required, why)
+
+
+def vehicle_limits(
+    plan_env: Envelope, airframe_limits: tuple[Envelope, float] | None
+) -> ComplianceLimits:
+    """The limits a vehicle's flight is judged by: its airframe's (alpha at CLmax included), or
+    the plan's envelope (with the airframe's alpha) when the mission changed the stall speed,
+    the minimum radius or the bank limit; the plan's envelope alone for a custom airframe.
+
+    Args:
+        plan_env: the vehicle's envelope in the plan.
+        airframe_limits: (envelope, alpha at CLmax in rad) of the named airframe, as
+            ``sim.envelope_derive.airframe_limits`` gives them; None when the airframe is not a
+            known one.
+    """
+    if airframe_limits is None:
+        return ComplianceLimits.from_envelope(plan_env)
+    lim = ComplianceLimits.from_envelope(*airframe_limits)
+    if (
+        lim.v_stall_mps != plan_env.v_stall_mps
+        or lim.r_min_m != plan_env.r_min_m
+        or lim.bank_max_rad != plan_env.bank_max_rad
+    ):
+        lim = ComplianceLimits.from_envelope(plan_env, lim.alpha_clmax_rad)
+    return lim
