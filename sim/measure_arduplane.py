@@ -96,6 +96,7 @@ from typing import Any
 import numpy as np
 
 from planner.core.atmosphere import eas_to_tas
+from planner.core.envelope import G0_MPS2
 from planner.core.frames import LocalFrame
 from sim.arduplane import MAV, ArduPlaneSitl, Home, find_arduplane, takeoff_to_guided
 from sim.atomic import write_text
@@ -508,8 +509,8 @@ def analyse_turn(
         "turn_rate_dps": math.degrees(abs(rate)),
         # the bank of a coordinated turn at this speed and turn rate (what the planner's bank
         # limit means): the real one is larger when the aircraft slips
-        "bank_equivalent_deg": math.degrees(math.atan(float(tas.mean()) * abs(rate) / 9.80665)),
-        "radius_coordinated_m": float(tas.mean() ** 2 / (9.80665 * math.tan(math.radians(bank)))),
+        "bank_equivalent_deg": math.degrees(math.atan(float(tas.mean()) * abs(rate) / G0_MPS2)),
+        "radius_coordinated_m": float(tas.mean() ** 2 / (G0_MPS2 * math.tan(math.radians(bank)))),
         "turned_deg": math.degrees(abs(course[-1] - course[0])),
         "alt_dev_max_m": float(np.max(np.abs(alt - alt_ref_m))),
         "alt_drift_m": float(alt[-1] - alt[0]),
@@ -709,7 +710,7 @@ def jsbsim_turn(
     v.set_targets(roll_rad=math.radians(bank_deg), airspeed_mps=tas, altitude_m=alt_amsl_m)
     per_s = round(1.0 / v.dt_s)
     v.step(int(settle_s * per_s))
-    period = 2 * math.pi * tas / (9.80665 * math.tan(math.radians(bank_deg)))
+    period = 2 * math.pi * tas / (G0_MPS2 * math.tan(math.radians(bank_deg)))
     out: list[Sample] = []
     t0 = v.time_s
     while v.time_s < t0 + min(max(1.15 * period, 15.0), 45.0):
@@ -776,7 +777,7 @@ class Programme:
         f = self.f
         self.trim(eas, 12.0)
         tas = eas_to_tas(eas, self.alt_ref)
-        period = 2 * math.pi * tas / (9.80665 * math.tan(math.radians(bank)))
+        period = 2 * math.pi * tas / (G0_MPS2 * math.tan(math.radians(bank)))
         f.fly(8.0, lambda t: f.attitude(bank))
         got = f.fly(min(max(1.15 * period, 15.0), 45.0), lambda t: f.attitude(bank))
         res = analyse_turn(got, eas, bank, self.alt_ref, self.elev_max)

@@ -40,12 +40,10 @@ from typing import ClassVar
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.core.atmosphere import eas_to_tas, tas_to_eas
-from planner.core.envelope import Envelope
+from planner.core.envelope import G0_MPS2, Envelope
 from planner.core.frames import wrap_pi
 from sim.arduplane_params import load_table
 from sim.vehicle import FlownState, JsbsimVehicle
-
-G = 9.80665
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 TEMP_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
@@ -203,7 +201,7 @@ class Guidance:
     ) -> None:
         """Command a turn rate that steers the course over ground to ``chi_c`` (rad)."""
         v = max(s.airspeed_mps, 1.0)
-        w_max = G * math.tan(bank_limit_rad) / v
+        w_max = G0_MPS2 * math.tan(bank_limit_rad) / v
         w = feedforward_rps + 0.4 * float(wrap_pi(chi_c - s.course_rad))
         self.vehicle.bank_limit_rad = bank_limit_rad
         self.vehicle.set_targets(turn_rate_rps=max(-w_max, min(w_max, w)))
@@ -1183,7 +1181,7 @@ class ArduPlane(Personality):
             )
         elif self.mode == CIRCLE:  # constant bank for WP_LOITER_RAD
             r = self.params["WP_LOITER_RAD"]
-            phi = math.atan(s.airspeed_mps**2 / (G * max(1.0, abs(r))))
+            phi = math.atan(s.airspeed_mps**2 / (G0_MPS2 * max(1.0, abs(r))))
             phi = -phi if r < 0 else phi
             v.set_targets(roll_rad=max(-lim, min(phi, lim)), airspeed_mps=self._tas(speed))
             v.set_targets(altitude_m=self._hold_alt)
@@ -1253,11 +1251,11 @@ class ArduPlane(Personality):
         if t["lateral"] == "roll":
             phi = float(t["roll_rad"])
         elif t["lateral"] == "turn_rate":
-            phi = math.atan(max(s.airspeed_mps, 1.0) * float(t["turn_rate_rps"]) / G)
+            phi = math.atan(max(s.airspeed_mps, 1.0) * float(t["turn_rate_rps"]) / G0_MPS2)
         else:
             err = float(wrap_pi(float(t["heading_rad"]) - s.heading_rad))
             omega = self.vehicle.gains.heading_k * err
-            phi = math.atan(max(s.airspeed_mps, 1.0) * omega / G)
+            phi = math.atan(max(s.airspeed_mps, 1.0) * omega / G0_MPS2)
         return max(-lim, min(lim, phi))
 
     def _airspeed_target(self, s: FlownState, now: float) -> float:
@@ -1290,7 +1288,7 @@ class ArduPlane(Personality):
         if self._forced_roll is not None and now - self._forced_roll_t < OVERRIDE_S:
             v.set_targets(roll_rad=max(-lim, min(lim, self._forced_roll)))
         elif self._heading_type is not None:
-            hl = min(lim, math.atan(self._heading_accel / G))
+            hl = min(lim, math.atan(self._heading_accel / G0_MPS2))
             if self._heading_type == 0:
                 self.guidance.course(s, self._target_heading, hl)
             else:

@@ -38,11 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.core.envelope import G0_MPS2
 from planner.core.frames import FT_M, LocalFrame, wrap_2pi, wrap_pi
 from planner.core.spec import InitialState, WindSpec
-
-#: JSBSim's gravity is ~9.82 m/s^2 near the ground; use the model's own value for bank commands.
-_G_FALLBACK = 9.80665
 
 _STALL_PROPS = ("aero/stall-hyst-norm",)
 
@@ -290,7 +288,7 @@ class JsbsimVehicle:
         self._cache_nodes()
         self._stall_node = next((pm.get_node(p) for p in _STALL_PROPS if pm.hasNode(p)), None)
         g_node = "accelerations/gravity-ft_sec2"
-        self._g = float(f[g_node]) * FT_M if pm.hasNode(g_node) else _G_FALLBACK
+        self._g = float(f[g_node]) * FT_M if pm.hasNode(g_node) else G0_MPS2
         # targets
         self._lat_mode = "roll"
         self._roll_c = 0.0

@@ -17,6 +17,7 @@ from autopilot_bridge.bridge import Bridge, BridgeConfig
 from autopilot_bridge.failsafe import FailsafeConfig
 from autopilot_bridge.profile import ProfileConfig, Setpoint
 from planner.core.airframes import airframe
+from planner.core.envelope import G0_MPS2
 from planner.core.spec import InitialState, MissionSpec, VehicleSpec
 from sim.fleet import Fleet
 
@@ -149,7 +150,7 @@ def heading_rate(samples: list[tuple[float, float]]) -> float:
 
 
 def bank_deg(v: float, w: float) -> float:
-    return math.degrees(math.atan(v * w / 9.80665))
+    return math.degrees(math.atan(v * w / G0_MPS2))
 
 
 def wait_sim(rf: RunningFleet, sim_s: float, cap_s: float = 30.0) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from planner.core.envelope import G0_MPS2, Envelope
+from planner.core.frames import wrap_pi
 from planner.core.plan import Plan
 from planner.core.plan import inadmissible_samples as violations  # noqa: F401 (the tests import it)
 from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
@@ -148,7 +149,7 @@ def kinematic_errors(plan: Plan, wind: tuple[float, float] = (0.0, 0.0)) -> tupl
         de = np.diff(tr.east_m) - 0.5 * (ve[1:] + ve[:-1]) * dt
         lateral = min(env.g_mps2 * math.tan(env.bank_max_rad), env.v_max_mps**2 / env.r_min_m)
         tol_p = (env.accel_max_mps2 + lateral) * dt**2 / 4 + 1e-6
-        dh = np.angle(np.exp(1j * np.diff(h)))
+        dh = wrap_pi(np.diff(h))
         tol_h = env.turn_accel_max_rps2 * dt**2 / 4 + 1e-9
         if dn.size:
             e_pos = max(e_pos, float(np.max(np.hypot(dn, de) / tol_p)))

@@ -14,6 +14,7 @@ from autopilot_bridge.bridge import Bridge, BridgeConfig
 from autopilot_bridge.failsafe import Failsafe, FailsafeConfig, VehicleStatus
 from autopilot_bridge.profile import ProfileConfig, Setpoint
 from planner.core.airframes import airframe
+from planner.core.envelope import G0_MPS2
 from planner.core.loiter import safe_loiter_plan, tangent_loiter_centre
 from sim.fleet import Fleet
 
@@ -235,7 +236,7 @@ def test_each_loiter_circles_the_way_its_aircraft_turns():
 def test_the_loiter_direction_follows_the_turn_and_holds_when_straight():
     from planner.core.loiter import STRAIGHT_BANK_RAD, loiter_direction_ccw
 
-    g = 9.80665
+    g = G0_MPS2
     w_straight = 0.9 * g * math.tan(STRAIGHT_BANK_RAD) / 40.0
     assert loiter_direction_ccw(-0.05, 40.0, g, False) is True
     assert loiter_direction_ccw(0.05, 40.0, g, True) is False

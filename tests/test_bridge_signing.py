@@ -19,6 +19,7 @@ from autopilot_bridge.signing import (
     now_timestamp,
 )
 from autopilot_bridge.tlog import read_tlog
+from planner.core.envelope import G0_MPS2
 
 KEY = bytes(range(32))
 
@@ -88,7 +89,7 @@ def test_signed_flight_rejects_unsigned_injector(tmp_path):
         assert b.state("v0").mode == "GUIDED"  # the signed DO_SET_MODE was accepted
         w = math.radians(3)
         fly_for(b, 6.0, lambda _t: {"v0": Setpoint(40.0, w, 300.0)})
-        assert b.state("v0").roll_rad == pytest.approx(math.atan(40 * w / 9.80665), abs=0.05)
+        assert b.state("v0").roll_rad == pytest.approx(math.atan(40 * w / G0_MPS2), abs=0.05)
         before = ep.status()["signing"]
         assert before["accepted"] > 50 and before["unsigned"] == 0 and before["forged"] == 0
         host, port = ep.listen_address

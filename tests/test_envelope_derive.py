@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from _cli import run_cli
 
-from planner.core.envelope import Envelope
+from planner.core.envelope import G0_MPS2, Envelope
 from planner.core.frames import LocalFrame
 from planner.core.spec import InitialState
 from sim import envelope_derive as ed
@@ -54,7 +54,7 @@ def test_c172p_turns_and_recommendation(c172p: ed.DerivedEnvelope) -> None:
     for t in c172p.turns:
         assert t.bank_held_deg >= 20.0  # a C172 holds at least a 20 deg bank at 1.25 Vs
         # a held coordinated turn: omega = g tan(phi) / V within 10 %
-        expect = math.degrees(9.81 * math.tan(math.radians(t.bank_held_deg)) / t.airspeed_mps)
+        expect = math.degrees(G0_MPS2 * math.tan(math.radians(t.bank_held_deg)) / t.airspeed_mps)
         assert abs(t.turn_rate_dps - expect) / expect < 0.1
     env = c172p.as_envelope()  # consistent by construction (Envelope validates itself)
     assert env.v_min_mps >= 1.25 * c172p.v_stall_mps - 1e-9

@@ -18,6 +18,7 @@ from scipy.integrate import quad
 from mission.planfile import read_plan
 from mission.schema import load_mission
 from planner.core.envelope import Envelope
+from planner.core.frames import wrap_pi
 from planner.core.virtual_structure import (
     VSState,
     advance_vs,
@@ -95,7 +96,7 @@ def test_member_velocity_and_turn_rate_match_finite_differences(moving):
         )
         assert float(vi) == pytest.approx(float(np.hypot(*vel)), rel=1e-6)
         dpsi = st.psi + math.atan2(float(y), float(x)) - math.atan2(vel[1], vel[0])
-        assert abs(math.remainder(dpsi, 2 * math.pi)) < 1e-6
+        assert abs(float(wrap_pi(dpsi))) < 1e-6
         assert float(w) == pytest.approx(w_num, abs=2e-5)
         if not moving:
             _, _, vr, wr = rigid_motion(np.array(a), np.array(b), st.v, st.u, A, B)

@@ -9,6 +9,7 @@ import numpy as np
 from pymavlink import mavutil
 
 from planner.core.atmosphere import tas_to_eas
+from planner.core.envelope import G0_MPS2
 from tests._sitl import (
     SYSID,
     command_int,
@@ -22,7 +23,6 @@ from tests._sitl import (
 )
 
 M = mavutil.mavlink
-G = 9.80665
 
 
 def _fly(
@@ -70,7 +70,7 @@ def test_guided_roll_and_speed_turn_rate_airspeed_altitude():
         assert command_long(c, 31000) == M.MAV_RESULT_UNSUPPORTED
         assert command_long(c, M.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 42, 0) == M.MAV_RESULT_ACCEPTED
         v_c, omega_c = 42.0, math.radians(3.0)
-        phi = math.atan(v_c * omega_c / G)
+        phi = math.atan(v_c * omega_c / G0_MPS2)
         hud0 = drain(c, ("VFR_HUD",))
         alt0 = hud0[-1].alt if hud0 else 800.0
         msgs = _fly(c, 60.0, phi, v_c, fleet=fleet)

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from planner.core.airframes import airframe
 from planner.core.envelope import admissibility
+from planner.core.frames import wrap_pi
 from planner.core.plan import Track
 from planner.tracking import Measured, Tracker, reference_at, reference_crab
 
@@ -72,7 +73,7 @@ def test_reference_crab_is_course_minus_air_heading() -> None:
     for k in (100, 777, 2000):
         t = float(tr.t_s[k] + 0.03)
         course = 40.0 / 600.0 * t + math.pi / 2
-        want = math.remainder(course - reference_at(tr, t)[3], 2 * math.pi)
+        want = float(wrap_pi(course - reference_at(tr, t)[3]))
         assert abs(reference_crab(tr, t) - want) < 2e-3
     assert reference_crab(_straight_track(), 3.0) == 0.0
 

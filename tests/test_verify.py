@@ -19,7 +19,7 @@ from mission.planfile import write_plan
 from mission.verify.margins import climbs, envelope_margins, tolerances
 from mission.verify.plan import verify_plan
 from planner.core.airframes import airframe
-from planner.core.envelope import Envelope, admissibility, admissibility_3d
+from planner.core.envelope import G0_MPS2, Envelope, admissibility, admissibility_3d
 from planner.core.plan import Plan, Track, VehiclePlan
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -153,7 +153,7 @@ def _turning(
 
 def _stall_case() -> tuple[Envelope, Track, tuple[float, float]]:
     # 31 m/s at 32 deg of bank: floor 1.2*24*sqrt(1/cos 32deg) = 31.27 m/s; radius 157 m > 50 m
-    w = 9.80665 * math.tan(math.radians(32.0)) / 31.0
+    w = G0_MPS2 * math.tan(math.radians(32.0)) / 31.0
     tr, hold = _turning(LOW_STALL, 31.0, w)
     return LOW_STALL, tr, hold
 

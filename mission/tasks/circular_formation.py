@@ -12,6 +12,7 @@ from pydantic import Field
 
 from mission.tasks.base import Found, MissionTask, Point2, Positive, StrictModel
 from planner.core.envelope import Envelope
+from planner.core.frames import wrap_2pi
 
 
 class CircularOrbit(StrictModel):
@@ -81,7 +82,7 @@ class CircularFormation(MissionTask):
                 for k in extra:
                     found.append(((*loc, "phases_deg", k), "not a vehicle of this orbit"))
                 ph = sorted(
-                    math.radians(o.phases_deg[v]) % (2 * math.pi)
+                    float(wrap_2pi(math.radians(o.phases_deg[v])))
                     for v in o.vehicles
                     if v in o.phases_deg
                 )
