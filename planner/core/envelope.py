@@ -31,7 +31,7 @@ FloatArray = NDArray[np.float64]
 #: Smallest accepted turn-acceleration limit, rad/s^2 (0.06 deg/s per second).  Far below any
 #: real airframe's (0.01-1); below ~1e-15 the planner's turn-rate grid step
 #: ``turn_accel_max dt^2 / 4`` is lost in the rounding of a heading, and its backup law's
-#: feasibility check fails (an AssertionError in ``planner.engine.problem`` before this floor).
+#: feasibility check fails (an AssertionError in ``planner.engine.loop`` before this floor).
 TURN_ACCEL_MIN_RPS2 = 1e-3
 
 
