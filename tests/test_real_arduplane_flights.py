@@ -15,8 +15,9 @@ the vehicle whose link is cut, the tlog recorded on the autopilot's own second c
   at the altitude last commanded, on a circle the envelope admits (ArduPlane's fallback loiter
   point, kept next to the aircraft by the bridge while the link was up).  Its flight is held to
   the envelope up to the lapse of the last roll override; after it ArduPlane flies alone, and
-  its hand-over to the loiter turns inside r_min in about 1 flight in 5 (an xfail, open in
-  issue 11).
+  its hand-over to the loiter turned inside r_min in about 1 flight in 5 (an xfail, open in
+  issue 11) until the loiter circled the way the aircraft turns.  The same flight mirrored (a
+  left turn) checks that ArduPlane flies the counter-clockwise loiter it is asked for.
 """
 
 from __future__ import annotations
@@ -44,6 +45,9 @@ WAYPOINTS = [
     {"north_m": 900.0, "east_m": 0.0},
     {"north_m": 900.0, "east_m": 700.0},
 ]
+#: the same mission mirrored: a 90 degree left turn, c (the inner vehicle) on the left
+SLOTS_LEFT = {k: (f, -r) for k, (f, r) in SLOTS.items()}
+WAYPOINTS_LEFT = [{**w, "east_m": -w["east_m"]} for w in WAYPOINTS]
 START_UP_M = 70.0
 AIRFRAME = "ardupilot_plane"
 
@@ -130,7 +134,11 @@ def _kasa_circle(n: np.ndarray, e: np.ndarray) -> tuple[float, float, float]:
     return float(cn), float(ce), float(math.sqrt(c + cn * cn + ce * ce))
 
 
-def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path):
+@pytest.mark.parametrize("turn", ["right", "left"])
+def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path, turn):
+    """c's link is cut both ways at plan time 60 s, mid-way through the 40 s turn: it loiters
+    on its own, on ArduPlane's fallback circle, turning the way it turned (the left-turn flight
+    asks for, and must fly, a counter-clockwise loiter: DO_REPOSITION p4 = 1)."""
     from _real_ardupilot import fly_formation
 
     from autopilot_bridge.replay import load_flight
@@ -141,8 +149,8 @@ def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path):
     cut_at = 60.0
     flight = fly_formation(
         tmp_path,
-        slots=SLOTS,
-        waypoints=WAYPOINTS,
+        slots=SLOTS if turn == "right" else SLOTS_LEFT,
+        waypoints=WAYPOINTS if turn == "right" else WAYPOINTS_LEFT,
         airframe=_airframe(),
         start_up_m=START_UP_M,
         link={"a": "tcp", "b": "tcp", "c": "udp"},
@@ -188,10 +196,14 @@ def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path):
     env = airframe(AIRFRAME).envelope
     ln, le, _ = f.origin.to_local(loiter[0], loiter[1], plan.origin["alt_m"])
     off = math.hypot(cn - ln, ce - le)
-    turn = "counter-clockwise" if loiter[3] else "clockwise"
-    print(f"fallback loiter r {r:.0f} m (asked {loiter[2]:.0f}, {turn}), centre off {off:.0f} m")
+    way = "counter-clockwise" if loiter[3] else "clockwise"
+    print(f"fallback loiter r {r:.0f} m (asked {loiter[2]:.0f}, {way}), centre off {off:.0f} m")
     assert r >= env.r_min_m
     assert off <= 0.25 * loiter[2]
+    # the loiter asked turns the way c turned, and ArduPlane flies it that way
+    assert bool(loiter[3]) == (turn == "left")
+    w_after = np.median(tr.turn_rate_rps[after])
+    assert (w_after < 0) == (turn == "left"), w_after
     # c's flight inside the envelope: hard up to the moment ArduPlane's last roll override
     # (from before the cut) lapses, 3 s after the cut; after that ArduPlane flies on its own
     env_limits = ComplianceLimits.from_envelope(env)
