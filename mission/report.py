@@ -35,8 +35,14 @@ from matplotlib.figure import Figure
 from mission.atomic import write_bytes, write_text
 from mission.errors import EXIT_OK, EXIT_VIOLATION
 from mission.flight import FlightRecord
-from mission.verify.flown import ComplianceLimits, FlownSeries, vehicle_limits, verify_flight
-from mission.verify.tracks import formation_error, los_residual
+from mission.verify.flown import (
+    ComplianceLimits,
+    ComplianceResult,
+    FlownSeries,
+    vehicle_limits,
+    verify_flight,
+)
+from mission.verify.tracks import FormationError, LosResidual, formation_error, los_residual
 from planner.core.envelope import Envelope, admissibility
 from planner.core.plan import Plan, Track
 
@@ -87,7 +93,7 @@ class VehicleResult:
     """
 
     id: str
-    compliance: Any
+    compliance: ComplianceResult
     setpoints_ok: bool
     setpoints_bad: int
     setpoint_worst: dict[str, float]
@@ -116,9 +122,9 @@ class FlightReport:
 
     record: FlightRecord
     vehicles: list[VehicleResult]
-    formation: Any
+    formation: FormationError | None
     formation_settled_rms_m: float
-    los: Any
+    los: LosResidual | None
     flown: dict[str, Track]
 
     @property
@@ -376,7 +382,7 @@ def build_report(record: FlightRecord) -> FlightReport:
 # --- figure ---------------------------------------------------------------------------------
 
 
-def _stall_floor(env: Envelope, lim: Any, tr: Track, nz: np.ndarray) -> np.ndarray:
+def _stall_floor(env: Envelope, lim: ComplianceLimits, tr: Track, nz: np.ndarray) -> np.ndarray:
     n = np.where(np.isfinite(nz), np.maximum(nz, 1.0), 1.0)
     return lim.stall_margin * lim.v_stall_mps * np.sqrt(n)
 
