@@ -6,14 +6,8 @@ The usual entry points are re-exported here; see README.md for the profile contr
 from autopilot_bridge.bridge import Bridge, BridgeConfig, VehicleReport, setpoints_from_plan
 from autopilot_bridge.failsafe import FailsafeConfig, LossEvent, VehicleStatus
 from autopilot_bridge.link import CommandError, CommandTimeoutError, LinkConfig, LinkError
-from autopilot_bridge.profile import (
-    PROFILES,
-    AutopilotProfile,
-    PrepareError,
-    ProfileConfig,
-    Setpoint,
-    get_profile,
-)
+from autopilot_bridge.profile import AutopilotProfile, PrepareError, ProfileConfig, Setpoint
+from autopilot_bridge.profiles import PROFILES, get_profile
 from autopilot_bridge.telemetry import VehicleState
 
 __all__ = [

@@ -47,6 +47,7 @@ import time
 from concurrent.futures import Future
 from typing import Any
 
+from autopilot_bridge.autopilot import ArduPilot
 from autopilot_bridge.link import (
     MAV,
     CommandError,
@@ -59,22 +60,17 @@ from autopilot_bridge.profile import (
     Setpoint,
     VehicleContext,
     local_up_to_amsl,
-    register_profile,
 )
-from autopilot_bridge.telemetry import (
-    MAV_AUTOPILOT_ARDUPILOTMEGA,
-    MAV_MODE_FLAG_SAFETY_ARMED,
-)
+from autopilot_bridge.telemetry import MAV_MODE_FLAG_SAFETY_ARMED
 from planner.core.atmosphere import tas_to_eas
 from planner.core.frames import wrap_pi
 from planner.core.loiter import loiter_direction_ccw, loiter_radius_at, tangent_loiter_centre
 
-GUIDED = 15
+GUIDED = ArduPilot.mode_number("GUIDED")
 TYPE_MASK_ROLL_ONLY = 198  # ignore pitch rate(2), yaw rate(4), throttle(64), attitude(128)
 CMD_GUIDED_CHANGE_SPEED = 43000
 CMD_GUIDED_CHANGE_ALTITUDE = 43001
 CMD_GUIDED_CHANGE_HEADING = 43002
-CMD_SET_MESSAGE_INTERVAL = 511
 #: vehicle seconds to bank into a failsafe loiter: its tangent point is placed this far beyond
 #: where the loiter takes over, so the entry turn builds up gently instead of chasing the circle
 LOITER_ROLL_IN_S = 1.5
@@ -91,37 +87,6 @@ FALLBACK_PERIOD_S = 0.5
 #: violations (1 flight in 5, -21..-32 m, both factors) fall in the ~1 s hand-over from the
 #: lapsed roll override, which the radius does not cure (open: issue 11)
 LOITER_FACTOR_FLOOR = 2.0
-STREAMED = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
-
-
-def request_streams(ctx: VehicleContext) -> None:
-    """SET_MESSAGE_INTERVAL for the streamed messages (rates in the vehicle's own clock).
-
-    One at a time: ACKs name only the command id, so the next request waits for the previous
-    ACK.  A vehicle that refuses gets the legacy REQUEST_DATA_STREAM (no ACK).
-    """
-    link = ctx.link
-    hz = ctx.config.telemetry_hz
-    ok = True
-    for name in STREAMED:
-        mid = getattr(MAV, f"MAVLINK_MSG_ID_{name}")
-        try:
-            ok &= (
-                link.command_long(CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz).result(timeout=10)
-                == MAV.MAV_RESULT_ACCEPTED
-            )
-        except Exception:
-            ok = False
-    if not ok:
-        link.send(
-            link.mav.request_data_stream_encode(
-                link.target_system,
-                link.target_component,
-                MAV.MAV_DATA_STREAM_ALL,
-                max(1, round(hz)),
-                1,
-            )
-        )
 
 
 def roll_quaternion(phi_rad: float) -> list[float]:
@@ -161,13 +126,11 @@ class _Coalesced:
         return self.refresh_s > 0 and now - self.sent_s >= self.refresh_s
 
 
-@register_profile
 class ArduPlaneGuided(AutopilotProfile):
     """ArduPlane GUIDED: roll target streamed, airspeed and altitude by coalesced commands."""
 
     name = "ardupilot"
-    autopilot = MAV_AUTOPILOT_ARDUPILOTMEGA
-    autopilot_label = "ArduPilot"
+    family = ArduPilot
     #: vehicle seconds the last roll override outranks a failsafe loiter (GUIDED_TIMEOUT)
     override_hold_s = 3.0
     loiter_factor_floor = LOITER_FACTOR_FLOOR
@@ -200,7 +163,7 @@ class ArduPlaneGuided(AutopilotProfile):
         hb = self._await_heartbeat(to)
         if hb.type != MAV.MAV_TYPE_FIXED_WING:
             raise PrepareError(f"vehicle {ctx.id!r}: HEARTBEAT type {hb.type} is not fixed wing")
-        self._request_streams()
+        self.request_streams()
         try:
             if hb.custom_mode != GUIDED:
                 link.command_wait(
@@ -264,9 +227,6 @@ class ArduPlaneGuided(AutopilotProfile):
         raise PrepareError(
             f"vehicle {self.ctx.id!r}: HEARTBEAT did not confirm {what} before the timeout"
         )
-
-    def _request_streams(self) -> None:
-        request_streams(self.ctx)
 
     # --- streaming -------------------------------------------------------------------------
     def send_setpoint(self, sp: Setpoint, targets: bool = True) -> None:
@@ -502,9 +462,6 @@ class ArduPlaneGuided(AutopilotProfile):
         )
         return all_of([repo, altc, speed])
 
-    def in_guided(self, heartbeat: Any) -> bool:
-        return int(heartbeat.custom_mode) == GUIDED
-
     # --- parameters ------------------------------------------------------------------------
     def check_envelope(self, timeout_s: float = 3.0) -> list[str]:
         """Compare AIRSPEED_MIN/MAX (or ARSPD_FBW_*) and the roll limit with the envelope."""
@@ -560,7 +517,6 @@ class ArduPlaneGuided(AutopilotProfile):
         return out
 
 
-@register_profile
 class ArduPlaneGuidedHeading(ArduPlaneGuided):
     """ArduPlane GUIDED by GUIDED_CHANGE_HEADING with a lateral-acceleration limit."""
 

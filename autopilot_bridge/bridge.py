@@ -44,8 +44,8 @@ from autopilot_bridge.profile import (
     ProfileConfig,
     Setpoint,
     VehicleContext,
-    get_profile,
 )
+from autopilot_bridge.profiles import get_profile
 from autopilot_bridge.signing import TimestampStore, allow_radio_status, load_key
 from autopilot_bridge.telemetry import TelemetryTracker, VehicleState
 from autopilot_bridge.tlog import TlogWriter
@@ -238,12 +238,8 @@ class Bridge:
                         allow_unsigned=allow_radio_status,
                         store=store,
                     )
-                airspeed_is_eas = pc.airspeed_is_eas
-                pname = cfg.profile_by_vehicle.get(vs.id, cfg.profile)
-                pcls = get_profile(pname)
-                if pname == "px4":
-                    airspeed_is_eas = False  # PX4 reports and takes true/calibrated as set up
-                tracker = TelemetryTracker(vs.sysid, self.frame, airspeed_is_eas)
+                pcls = get_profile(cfg.profile_by_vehicle.get(vs.id, cfg.profile))
+                tracker = TelemetryTracker(vs.sysid, self.frame, pcls.speaks_eas(pc))
                 link.add_handler(tracker.update)
                 ctx = VehicleContext(
                     vs.id, vs.sysid, vs.envelope, self.frame, link, tracker, pc, self.t0_s

@@ -67,11 +67,6 @@ class Connection:
     device: str = ""
     baud: int = 0
 
-    @property
-    def is_network(self) -> bool:
-        """True for UDP and TCP connections."""
-        return self.kind != "serial"
-
     def describe(self) -> str:
         """Short human-readable form, e.g. ``TCP client to 127.0.0.1:5760``."""
         what = {

@@ -899,18 +899,6 @@ class Hub:
         self._wake_w.close()
 
 
-def wait_all(futures: list[Future[int]], timeout_s: float) -> list[int | BaseException]:
-    """Results (or exceptions) of several command futures, waiting at most ``timeout_s``."""
-    out: list[int | BaseException] = []
-    deadline = time.monotonic() + timeout_s
-    for f in futures:
-        try:
-            out.append(f.result(timeout=max(0.0, deadline - time.monotonic())))
-        except BaseException as e:
-            out.append(e)
-    return out
-
-
 def all_of(futures: list[Future[int]]) -> Future[int]:
     """One future for several commands: ACCEPTED (0) when every one was, else the first other
     result in list order; the first exception (a timeout) when one raised."""
@@ -944,8 +932,3 @@ def all_of(futures: list[Future[int]]) -> Future[int]:
 def deg_e7(x_deg: float) -> int:
     """Degrees -> degE7 integer (COMMAND_INT x/y)."""
     return round(x_deg * 1e7)
-
-
-def finite_or(x: float | None, default: float) -> float:
-    """``x`` when it is a finite number, else ``default``."""
-    return float(x) if x is not None and math.isfinite(x) else default

@@ -14,7 +14,10 @@ guidance messages for one vehicle (in the spirit of skybrush-server's autopilot 
   current position that is itself inside the envelope (radius, speed), returning the command's
   future; after it the profile sends nothing until :meth:`prepare` is called again.
 
-Profiles are looked up by name in :data:`PROFILES` (filled by the profile modules).
+Each profile class names its :attr:`AutopilotProfile.family` (:mod:`autopilot_bridge.autopilot`:
+mode names, EAS or TAS, guided and autonomous modes) and carries the rest of its autopilot's
+quirks itself (stream requests, loiter margins, how it is commanded).  Profiles are looked up by
+name in :data:`autopilot_bridge.profiles.PROFILES`.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from autopilot_bridge.link import LinkError, MavLink
+from autopilot_bridge.autopilot import Autopilot
+from autopilot_bridge.link import MAV, LinkError, MavLink
 from autopilot_bridge.telemetry import TelemetryTracker, VehicleState
 from planner.core.envelope import Envelope
 from planner.core.frames import LocalFrame
@@ -82,7 +86,9 @@ class ProfileConfig:
         command_refresh_s: resend an unchanged, acknowledged speed/altitude target this often
             (0: never); covers an autopilot that restarted.
         airspeed_is_eas: the autopilot's airspeed (VFR_HUD and GUIDED_CHANGE_SPEED) is
-            equivalent airspeed (ArduPlane); the bridge converts with the ISA density.
+            equivalent airspeed; the bridge converts with the ISA density.  Applies to
+            families that speak EAS (ArduPilot); a PX4 profile always uses true airspeed
+            (:meth:`AutopilotProfile.speaks_eas`).
         heading_lead_s: heading profile: command the heading this far ahead along the turn.
         heading_type: heading profile: GUIDED_CHANGE_HEADING p1 (0 course over ground, 1 heading).
         heading_command_hz: heading profile: largest rate of GUIDED_CHANGE_HEADING commands.
@@ -194,10 +200,10 @@ class AutopilotProfile(ABC):
 
     #: registry name
     name: ClassVar[str] = ""
-    #: expected HEARTBEAT.autopilot (MAV_AUTOPILOT_*)
-    autopilot: ClassVar[int] = 0
-    #: the autopilot family as a refusal names it ("ArduPilot", "PX4")
-    autopilot_label: ClassVar[str] = ""
+    #: the autopilot family the vehicle's HEARTBEAT must name (mode names, EAS or TAS, ...)
+    family: ClassVar[type[Autopilot]] = Autopilot
+    #: messages requested at ``telemetry_hz`` (SET_MESSAGE_INTERVAL) by :meth:`request_streams`
+    streamed: ClassVar[tuple[str, ...]] = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD")
     #: the failsafe loiter's radius is at least this x the smallest admissible one, whatever
     #: ``ProfileConfig.loiter_radius_factor`` says (room for the autopilot's own capture of it)
     loiter_factor_floor: ClassVar[float] = 1.0
@@ -228,6 +234,50 @@ class AutopilotProfile(ABC):
         elif mt == "VFR_HUD" and sp is not None:
             self.tracking.add("airspeed_mps", t, self.ctx.tracker.airspeed_tas() - sp.airspeed_mps)
 
+    @classmethod
+    def speaks_eas(cls, config: ProfileConfig) -> bool:
+        """True when the vehicle's airspeeds are equivalent airspeed: its family speaks EAS
+        and ``config.airspeed_is_eas`` (a SITL may speak true airspeed) says so."""
+        return cls.family.airspeed_is_eas and config.airspeed_is_eas
+
+    def request_streams(self) -> None:
+        """SET_MESSAGE_INTERVAL for :attr:`streamed` at ``telemetry_hz`` (vehicle clock).
+
+        One at a time: ACKs name only the command id, so the next request waits for the previous
+        ACK.  A vehicle that refuses (or does not answer) gets the legacy REQUEST_DATA_STREAM
+        (no ACK).
+        """
+        link = self.ctx.link
+        hz = self.ctx.config.telemetry_hz
+        ok = True
+        for name in self.streamed:
+            mid = getattr(MAV, f"MAVLINK_MSG_ID_{name}")
+            try:
+                ok &= (
+                    link.command_long(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz).result(
+                        timeout=10
+                    )
+                    == MAV.MAV_RESULT_ACCEPTED
+                )
+            except (LinkError, TimeoutError):  # CommandError is a LinkError
+                ok = False
+        if not ok:
+            link.send(
+                link.mav.request_data_stream_encode(
+                    link.target_system,
+                    link.target_component,
+                    MAV.MAV_DATA_STREAM_ALL,
+                    max(1, round(hz)),
+                    1,
+                )
+            )
+
+    def request_preflight_streams(self) -> None:
+        """Before :meth:`prepare` (``skyform fly``'s checks): ask for the streams the checks
+        read when the autopilot does not send them by itself (default: :meth:`request_streams`;
+        the real ArduPlane needs it)."""
+        self.request_streams()
+
     def _await_heartbeat(self, timeout_s: float) -> Any:
         """The vehicle's HEARTBEAT (waiting up to ``timeout_s`` wall s), checked to come from
         :attr:`autopilot`; :class:`PrepareError` naming the vehicle otherwise."""
@@ -236,10 +286,11 @@ class AutopilotProfile(ABC):
             hb = ctx.link.wait_heartbeat(timeout_s)
         except LinkError as e:
             raise PrepareError(f"vehicle {ctx.id!r}: {e}") from None
-        if hb.autopilot != self.autopilot:
+        fam = self.family
+        if hb.autopilot != fam.mav_autopilot:
             raise PrepareError(
                 f"vehicle {ctx.id!r} (sysid {ctx.sysid}): HEARTBEAT autopilot {hb.autopilot}, "
-                f"expected {self.autopilot_label} ({self.autopilot}) for profile {self.name!r}"
+                f"expected {fam.label} ({fam.mav_autopilot}) for profile {self.name!r}"
             )
         return hb
 
@@ -340,8 +391,8 @@ class AutopilotProfile(ABC):
         """Stop guidance and loiter at the current position; the future is the command's ACK."""
 
     def in_guided(self, heartbeat: Any) -> bool:
-        """True while the HEARTBEAT shows the mode this profile guides in."""
-        return True
+        """True while the HEARTBEAT shows the mode this profile guides in (its family's)."""
+        return self.family.in_guided(heartbeat.custom_mode)
 
     def check_envelope(self, timeout_s: float = 3.0) -> list[str]:
         """Contradictions between the autopilot's parameters and the envelope (default none)."""
@@ -349,26 +400,3 @@ class AutopilotProfile(ABC):
 
     def close(self) -> None:  # noqa: B027 (optional hook)
         """Release profile resources (the link is closed by the bridge)."""
-
-
-#: profile name -> class; filled by :mod:`autopilot_bridge.ardupilot` and :mod:`.px4`
-PROFILES: dict[str, type[AutopilotProfile]] = {}
-
-
-def register_profile(cls: type[AutopilotProfile]) -> type[AutopilotProfile]:
-    """Class decorator adding a profile to :data:`PROFILES`."""
-    PROFILES[cls.name] = cls
-    return cls
-
-
-def get_profile(name: str) -> type[AutopilotProfile]:
-    """Profile class by name (imports the built-in profile modules on first use)."""
-    import autopilot_bridge.ardupilot
-    import autopilot_bridge.px4  # noqa: F401
-
-    try:
-        return PROFILES[name]
-    except KeyError:
-        raise KeyError(
-            f"unknown autopilot profile {name!r} (known: {', '.join(sorted(PROFILES))})"
-        ) from None

@@ -33,19 +33,15 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from autopilot_bridge.ardupilot import request_streams
+from autopilot_bridge.autopilot import PX4
 from autopilot_bridge.link import MAV, CommandError, deg_e7
 from autopilot_bridge.profile import (
     AutopilotProfile,
     PrepareError,
     Setpoint,
     VehicleContext,
-    register_profile,
 )
-from autopilot_bridge.telemetry import MAV_AUTOPILOT_PX4, MAV_MODE_FLAG_SAFETY_ARMED
-
-PX4_OFFBOARD_MAIN = 6
-
+from autopilot_bridge.telemetry import MAV_MODE_FLAG_SAFETY_ARMED
 
 _mavsdk_log = logging.getLogger("autopilot_bridge.px4.mavsdk")
 
@@ -127,13 +123,11 @@ class _Loops:
         return pitch, max(0.0, min(1.0, thrust))
 
 
-@register_profile
 class Px4Offboard(AutopilotProfile):
     """PX4 fixed-wing OFFBOARD by attitude + thrust setpoints through mavsdk."""
 
     name = "px4"
-    autopilot = MAV_AUTOPILOT_PX4
-    autopilot_label = "PX4"
+    family = PX4
     #: setpoints stream this long before OFFBOARD is requested (PX4 wants about 1 s)
     start_lead_s = 1.0
 
@@ -201,7 +195,7 @@ class Px4Offboard(AutopilotProfile):
         to = ctx.config.prepare_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + to
         hb = self._await_heartbeat(to)
-        request_streams(ctx)
+        self.request_streams()
         self._await_position(deadline, to)
         try:
             self._rt.run(self._open(max(0.5, deadline - time.monotonic()))).result(to + 5)
@@ -245,8 +239,8 @@ class Px4Offboard(AutopilotProfile):
             raise PrepareError(f"vehicle {ctx.id!r}: HEARTBEAT did not confirm OFFBOARD")
         self.active = True
 
-    def in_guided(self, heartbeat: Any) -> bool:
-        return ((int(heartbeat.custom_mode) >> 16) & 0xFF) == PX4_OFFBOARD_MAIN
+    def request_preflight_streams(self) -> None:
+        """Nothing: PX4 streams position, attitude and VFR_HUD by itself."""
 
     def _stream(self, sp: Setpoint, now: float, wait: bool) -> None:
         pitch, thrust = self._loops.step(self.ctx, sp, now)

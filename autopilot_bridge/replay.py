@@ -1,4 +1,4 @@
-"""Flight logs back into tracks: rebuild them (for the track metrics of mission.verify), re-stream.
+"""Flight logs back into tracks: rebuild, compare with the plan, re-stream.
 
 :func:`load_flight` reads a tlog (ours or anyone's, see :mod:`autopilot_bridge.tlog`) and
 rebuilds one flown track per vehicle system id with the same :class:`TelemetryTracker` the live
@@ -26,12 +26,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from autopilot_bridge.autopilot import autopilot_for
 from autopilot_bridge.link import open_transport
-from autopilot_bridge.telemetry import (
-    MAV_AUTOPILOT_ARDUPILOTMEGA,
-    TelemetryTracker,
-    mode_name,
-)
+from autopilot_bridge.telemetry import TelemetryTracker
 from autopilot_bridge.tlog import TlogStats, read_tlog
 from planner.core.frames import LocalFrame
 from planner.core.plan import Plan, Track
@@ -181,11 +178,11 @@ def load_flight(
         seen[sysid].add(mt)
         if mt == "HEARTBEAT" and m.get_srcComponent() == 1:
             if airspeed_is_eas is None:  # converted when read, so the first one decides
-                tr.airspeed_is_eas = m.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
+                tr.airspeed_is_eas = autopilot_for(m.autopilot).airspeed_is_eas
             old = tr.hb
             tr.update(m, r.t_s)
             if old is None or old.custom_mode != m.custom_mode:
-                modes[sysid].append((r.t_s, mode_name(m.autopilot, m.custom_mode)))
+                modes[sysid].append((r.t_s, autopilot_for(m.autopilot).mode_name(m.custom_mode)))
             continue
         if tr.update(m, r.t_s):
             s = tr.state()

@@ -6,8 +6,8 @@ returns a :class:`VehicleState`.  The same tracker rebuilds flown tracks from tl
 (:mod:`autopilot_bridge.replay`), so live and replayed telemetry are interpreted identically.
 
 Units and conventions: SI, heading clockwise from true north, turn rate positive right, local
-north/east/up through :class:`planner.core.frames.LocalFrame`.  ArduPlane reports VFR_HUD airspeed
-as
+north/east/up through :class:`planner.core.frames.LocalFrame`.  Mode names come from the
+vehicle's family (:mod:`autopilot_bridge.autopilot`).  ArduPlane reports VFR_HUD airspeed as
 equivalent airspeed; with ``airspeed_is_eas`` the tracker converts it to true airspeed with the
 ISA density at the reported altitude (the planner's airspeeds are true).
 """
@@ -18,61 +18,14 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from autopilot_bridge.autopilot import autopilot_for
 from planner.core.atmosphere import eas_to_tas
 from planner.core.frames import LocalFrame, wrap_2pi
 
-#: ISA troposphere: density ratio sigma(h) = (1 - h / 44330.8 m) ** 4.2559
-
-ARDUPLANE_MODES = {
-    0: "MANUAL",
-    1: "CIRCLE",
-    2: "STABILIZE",
-    3: "TRAINING",
-    4: "ACRO",
-    5: "FBWA",
-    6: "FBWB",
-    7: "CRUISE",
-    8: "AUTOTUNE",
-    10: "AUTO",
-    11: "RTL",
-    12: "LOITER",
-    13: "TAKEOFF",
-    14: "AVOID_ADSB",
-    15: "GUIDED",
-    17: "QSTABILIZE",
-    18: "QHOVER",
-    19: "QLOITER",
-    20: "QLAND",
-    21: "QRTL",
-    22: "QAUTOTUNE",
-    23: "QACRO",
-    24: "THERMAL",
-    25: "LOITERALTQLAND",
-}
-#: PX4 main modes (custom_mode bits 16-23) and AUTO sub modes (bits 24-31).
-PX4_MAIN_MODES = {
-    1: "MANUAL",
-    2: "ALTCTL",
-    3: "POSCTL",
-    4: "AUTO",
-    5: "ACRO",
-    6: "OFFBOARD",
-    7: "STABILIZED",
-    8: "RATTITUDE",
-}
-PX4_AUTO_MODES = {
-    1: "READY",
-    2: "TAKEOFF",
-    3: "LOITER",
-    4: "MISSION",
-    5: "RTL",
-    6: "LAND",
-    8: "FOLLOW_TARGET",
-    9: "PRECLAND",
-}
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_MODE_FLAG_SAFETY_ARMED = 128
+#: HEARTBEAT.base_mode bit of an armed vehicle
+MAV_MODE_FLAG_SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 #: MAV_RESULT values a COMMAND_ACK may carry (0 ACCEPTED .. 9 COMMAND_INT_ONLY / 10 LONG_ONLY)
 _MAV_RESULTS = range(0, 11)
 #: MAV_PARAM_TYPE integer types (PX4 sends them bytewise in the float: any bit pattern)
@@ -165,18 +118,6 @@ def check_message(msg: Any) -> str | None:
     tracker checks again, so a tlog replay is held to the same rules."""
     check = _CHECKS.get(msg.get_type())
     return None if check is None else check(msg)
-
-
-def mode_name(autopilot: int, custom_mode: int) -> str:
-    """Flight mode name from a HEARTBEAT's autopilot and custom_mode."""
-    if autopilot == MAV_AUTOPILOT_PX4:
-        main = (custom_mode >> 16) & 0xFF
-        sub = (custom_mode >> 24) & 0xFF
-        name = PX4_MAIN_MODES.get(main, f"PX4_{main}")
-        if main == 4:
-            name += "." + PX4_AUTO_MODES.get(sub, str(sub))
-        return name
-    return ARDUPLANE_MODES.get(custom_mode, f"MODE_{custom_mode}")
 
 
 @dataclass(frozen=True)
@@ -372,7 +313,7 @@ class TelemetryTracker:
         hb = self.hb
         if hb is not None:
             armed = bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
-            mode = mode_name(hb.autopilot, hb.custom_mode)
+            mode = autopilot_for(hb.autopilot).mode_name(hb.custom_mode)
             cm, ap = int(hb.custom_mode), int(hb.autopilot)
         else:
             armed, mode, cm, ap = False, "", -1, 0

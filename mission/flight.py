@@ -61,8 +61,14 @@ F = NDArray[np.float64]
 #: pace of the fleet while the bridge prepares the vehicles (x real time)
 PREPARE_SPEEDUP = 2.0
 
-#: profile name -> SITL personality that speaks its protocol
-PERSONALITY_FOR_PROFILE = {"ardupilot": "ardupilot", "ardupilot-heading": "ardupilot", "px4": "px4"}
+
+def personality_for_profile(profile: str) -> str:
+    """The SITL personality that speaks bridge profile ``profile``'s protocol: the one whose
+    HEARTBEAT names the profile's autopilot family (KeyError for an unknown profile)."""
+    from autopilot_bridge.profiles import get_profile
+    from sim.personality import personality_for
+
+    return personality_for(get_profile(profile).family.mav_autopilot)
 
 
 @dataclass(frozen=True)
@@ -104,8 +110,10 @@ class FlightOptions:
     link: LinkImpairment | None = None
 
     def __post_init__(self) -> None:
-        if self.profile not in PERSONALITY_FOR_PROFILE:
-            known = ", ".join(sorted(PERSONALITY_FOR_PROFILE))
+        from autopilot_bridge.profiles import PROFILES
+
+        if self.profile not in PROFILES:
+            known = ", ".join(sorted(PROFILES))
             raise ValueError(f"unknown profile {self.profile!r} (known: {known})")
         if not (1.0 <= self.control_hz <= 50.0):
             raise ValueError(f"control_hz must be within 1..50, got {self.control_hz:g}")
@@ -345,7 +353,7 @@ def fly_sim(
         fleet = Fleet(
             flown_spec,
             seed=opt.seed,
-            personality=PERSONALITY_FOR_PROFILE[opt.profile],
+            personality=personality_for_profile(opt.profile),
             links=fleet_links,
         )
     except BaseException:

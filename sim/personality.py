@@ -37,6 +37,7 @@ import zlib
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.core.atmosphere import eas_to_tas, tas_to_eas
@@ -385,6 +386,21 @@ class Personality:
         """Human-readable flight mode."""
         raise NotImplementedError
 
+    #: the mode (as :meth:`mode_name` spells it) that reads the most GCS input, one
+    #: DO_SET_MODE away (ArduPlane: GUIDED; PX4: AUTO.LOITER, where DO_REPOSITION applies)
+    input_mode: ClassVar[str] = ""
+
+    @classmethod
+    def mode_names(cls) -> frozenset[str]:
+        """Every mode name the personality flies (as :meth:`mode_name` spells them)."""
+        return frozenset()
+
+    @classmethod
+    def mode_params(cls, name: str) -> tuple[int, int, int]:
+        """DO_SET_MODE p1..p3 (base_mode, custom mode, sub mode) selecting mode ``name``
+        (KeyError for a mode the personality does not fly)."""
+        raise KeyError(f"{cls.name} has no mode {name!r}")
+
     def command(self, cmd: Command, now: float) -> int | None:
         """Handle a command; MAV_RESULT, or None if unknown (-> UNSUPPORTED)."""
         raise NotImplementedError
@@ -499,10 +515,19 @@ class Personality:
 
 
 # ==================================================================================== ArduPlane
-# ArduPlane custom modes (ArduPlane/mode.h)
-MANUAL, CIRCLE, STABILIZE, TRAINING, ACRO, FBWA, FBWB, CRUISE, AUTOTUNE = 0, 1, 2, 3, 4, 5, 6, 7, 8
-AUTO, RTL, LOITER, TAKEOFF, AVOID_ADSB, GUIDED = 10, 11, 12, 13, 14, 15
-LOITER_ALT_QLAND, AUTOLAND = 25, 26
+# ArduPlane custom modes (ArduPlane/mode.h), numbered as pymavlink's mavutil.mode_mapping_apm
+_APM = {name: number for number, name in mavutil.mode_mapping_apm.items()}
+_PILOT_MODES = ("MANUAL", "CIRCLE", "STABILIZE", "TRAINING", "ACRO", "FBWA", "FBWB", "CRUISE")
+MANUAL, CIRCLE, STABILIZE, TRAINING, ACRO, FBWA, FBWB, CRUISE = (_APM[n] for n in _PILOT_MODES)
+AUTOTUNE, AUTO, RTL, LOITER, TAKEOFF, AVOID_ADSB, GUIDED = (
+    _APM[n] for n in ("AUTOTUNE", "AUTO", "RTL", "LOITER", "TAKEOFF", "AVOID_ADSB", "GUIDED")
+)
+LOITER_ALT_QLAND, AUTOLAND = _APM["LOITERALTQLAND"], _APM["AUTOLAND"]
+#: the modes the SITL's ArduPlane flies
+_SITL_MODES = frozenset(
+    {MANUAL, CIRCLE, STABILIZE, TRAINING, ACRO, FBWA, FBWB, CRUISE, AUTOTUNE, AUTO, RTL}
+    | {LOITER, TAKEOFF, AVOID_ADSB, GUIDED, LOITER_ALT_QLAND, AUTOLAND}
+)
 
 #: ModeGuided::update: a SET_ATTITUDE_TARGET axis holds 3000 ms after its last message (a
 #: hard-coded constant: ArduPlane has no GUIDED_TIMEOUT parameter)
@@ -589,26 +614,9 @@ class ArduPlane(Personality):
     aspd_error_scale = 100.0  # GCS_MAVLINK_Plane: "incorrect units; see PR#7933"
     param_limits = ARDUPLANE_PARAM_LIMITS
 
-    #: mode names as pymavlink spells them (mavutil.mode_mapping_apm)
-    MODES: ClassVar[dict[int, str]] = {
-        MANUAL: "MANUAL",
-        CIRCLE: "CIRCLE",
-        STABILIZE: "STABILIZE",
-        TRAINING: "TRAINING",
-        ACRO: "ACRO",
-        FBWA: "FBWA",
-        FBWB: "FBWB",
-        CRUISE: "CRUISE",
-        AUTOTUNE: "AUTOTUNE",
-        AUTO: "AUTO",
-        RTL: "RTL",
-        LOITER: "LOITER",
-        TAKEOFF: "TAKEOFF",
-        AVOID_ADSB: "AVOID_ADSB",
-        GUIDED: "GUIDED",
-        LOITER_ALT_QLAND: "LOITERALTQLAND",
-        AUTOLAND: "AUTOLAND",
-    }
+    #: the modes the SITL flies, named as pymavlink spells them (mavutil.mode_mapping_apm)
+    MODES: ClassVar[dict[int, str]] = {m: mavutil.mode_mapping_apm[m] for m in sorted(_SITL_MODES)}
+    input_mode = "GUIDED"
     #: Mode::name() where it differs (ArduPilot's own STATUSTEXTs use it)
     AP_NAMES: ClassVar[dict[int, str]] = {
         FBWA: "FLY_BY_WIRE_A",
@@ -781,6 +789,19 @@ class ArduPlane(Personality):
     def mode_name(self) -> str:
         """The mode's name as pymavlink prints it."""
         return self.MODES.get(self.mode, str(self.mode))
+
+    @classmethod
+    def mode_names(cls) -> frozenset[str]:
+        """Every mode name the SITL's ArduPlane flies (pymavlink's spelling)."""
+        return frozenset(cls.MODES.values())
+
+    @classmethod
+    def mode_params(cls, name: str) -> tuple[int, int, int]:
+        """DO_SET_MODE p1..p3 for ArduPlane mode ``name``: (custom mode flag, number, 0)."""
+        for number, n in cls.MODES.items():
+            if n == name:
+                return mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0
+        raise KeyError(f"{cls.name} has no mode {name!r}")
 
     def _ap_name(self, mode: int) -> str:
         return self.AP_NAMES.get(mode, self.MODES.get(mode, str(mode)))
@@ -1622,16 +1643,16 @@ class Px4(Personality):
     autopilot = mavlink.MAV_AUTOPILOT_PX4
     name = "PX4"
     param_limits = PX4_PARAM_LIMITS
+    #: main modes the SITL flies, named as pymavlink's PX4_CUSTOM_MAIN_MODE_* constants
     MAIN: ClassVar[dict[int, str]] = {
-        1: "MANUAL",
-        2: "ALTCTL",
-        3: "POSCTL",
-        4: "AUTO",
-        5: "ACRO",
-        6: "OFFBOARD",
-        7: "STAB",
+        getattr(mavutil, f"PX4_CUSTOM_MAIN_MODE_{n}"): n
+        for n in ("MANUAL", "ALTCTL", "POSCTL", "AUTO", "ACRO", "OFFBOARD", "STABILIZED")
     }
-    AUTO_SUB: ClassVar[dict[int, str]] = {3: "LOITER", 5: "RTL", 4: "MISSION"}
+    #: AUTO sub modes it flies (pymavlink's PX4_CUSTOM_SUB_MODE_AUTO_*)
+    AUTO_SUB: ClassVar[dict[int, str]] = {
+        getattr(mavutil, f"PX4_CUSTOM_SUB_MODE_AUTO_{n}"): n for n in ("LOITER", "RTL", "MISSION")
+    }
+    input_mode = "AUTO.LOITER"
 
     def __init__(
         self,
@@ -1689,6 +1710,27 @@ class Px4(Personality):
         if self.main == 4:
             name += "." + self.AUTO_SUB.get(self.sub, str(self.sub))
         return name
+
+    @classmethod
+    def mode_names(cls) -> frozenset[str]:
+        """Every mode the SITL's PX4 flies: ``MAIN`` or ``AUTO.SUB``."""
+        auto = cls.MAIN[mavutil.PX4_CUSTOM_MAIN_MODE_AUTO]
+        return frozenset(n for n in cls.MAIN.values() if n != auto) | {
+            f"{auto}.{n}" for n in cls.AUTO_SUB.values()
+        }
+
+    @classmethod
+    def mode_params(cls, name: str) -> tuple[int, int, int]:
+        """DO_SET_MODE p1..p3 for PX4 mode ``name`` (``MAIN`` or ``AUTO.SUB``):
+        (custom mode flag, main mode, sub mode)."""
+        main_name, _, sub_name = name.partition(".")
+        main = next((k for k, v in cls.MAIN.items() if v == main_name), None)
+        sub = next(
+            (k for k, v in cls.AUTO_SUB.items() if v == sub_name), 0 if not sub_name else None
+        )
+        if name not in cls.mode_names() or main is None or sub is None:
+            raise KeyError(f"{cls.name} has no mode {name!r}")
+        return mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub
 
     def set_mode(self, main: int, sub: int, now: float) -> int:
         """Switch mode; MAV_RESULT (OFFBOARD needs a live setpoint stream)."""
@@ -1806,3 +1848,12 @@ class Px4(Personality):
 
 
 PERSONALITIES: dict[str, type[Personality]] = {"ardupilot": ArduPlane, "px4": Px4}
+
+
+def personality_for(mav_autopilot: int) -> str:
+    """The name in :data:`PERSONALITIES` of the personality whose HEARTBEAT.autopilot is
+    ``mav_autopilot`` (MAV_AUTOPILOT_*; KeyError when none is)."""
+    for name, cls in PERSONALITIES.items():
+        if cls.autopilot == mav_autopilot:
+            return name
+    raise KeyError(f"no SITL personality speaks MAV_AUTOPILOT {mav_autopilot}")

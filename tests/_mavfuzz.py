@@ -340,17 +340,20 @@ class SitlTarget:
 
     Args:
         personality: ``ardupilot`` or ``px4``.
-        initial_mode: ArduPlane mode to start in (GUIDED reaches the most code).
+        initial_mode: mode to start in when the personality flies it (GUIDED reaches the most
+            code; a personality without it starts where it boots).
     """
 
     def __init__(self, personality: str = "ardupilot", initial_mode: str | None = "GUIDED") -> None:
         from sim.fleet import Fleet
+        from sim.personality import PERSONALITIES
         from tests._sitl import one_vehicle_spec
 
+        flies = initial_mode in PERSONALITIES[personality].mode_names()
         self.fleet = Fleet(
             one_vehicle_spec(),
             personality=personality,
-            initial_mode=initial_mode if personality == "ardupilot" else None,
+            initial_mode=initial_mode if flies else None,
         )
         self.sv = self.fleet.vehicles[0]
         self.addr = self.fleet.addresses()["a"]
@@ -435,9 +438,10 @@ class SitlTarget:
         res = self.command(M.MAV_CMD_GET_HOME_POSITION)
         if res != M.MAV_RESULT_ACCEPTED:
             probs.append(f"GET_HOME_POSITION answered {res}")
-        # back to a mode that reads the most input (GUIDED; PX4: AUTO.LOITER): also a valid
+        # back to the mode that reads the most input (GUIDED; PX4: AUTO.LOITER): also a valid
         # command that must be ACCEPTED
-        mode = (1, 15, 0) if self.sv.personality.name == "ArduPlane" else (1, 4, 3)
+        pers = self.sv.personality
+        mode = pers.mode_params(pers.input_mode)
         res = self.command(M.MAV_CMD_DO_SET_MODE, *mode)
         if res != M.MAV_RESULT_ACCEPTED:
             probs.append(f"DO_SET_MODE {mode} answered {res}")

@@ -45,12 +45,6 @@ import numpy as np
 
 from mission.errors import EXIT_OK, EXIT_VIOLATION, InputError, Problem
 
-#: modes in which an autopilot (not a pilot, not a failsafe) flies the aircraft
-DEFAULT_MODES = {
-    "ardupilot": ("GUIDED", "LOITER", "CIRCLE", "AUTO", "CRUISE", "FBWB"),
-    "px4": ("OFFBOARD", "AUTO.LOITER", "AUTO.MISSION"),
-}
-
 
 def _positive(text: str) -> float:
     try:
@@ -71,17 +65,17 @@ def _rate(text: str) -> float:
 
 def preflight(bridge: Any, spec: Any, plan: Any, args: argparse.Namespace) -> list[str]:
     """Check every vehicle (see the module docstring); one line per problem."""
-    from autopilot_bridge.ardupilot import request_streams
     from autopilot_bridge.link import LinkError
-    from autopilot_bridge.telemetry import MAV_MODE_FLAG_SAFETY_ARMED, mode_name
+    from autopilot_bridge.profiles import get_profile
+    from autopilot_bridge.telemetry import MAV_MODE_FLAG_SAFETY_ARMED
 
-    family = "px4" if args.profile == "px4" else "ardupilot"
+    family = get_profile(args.profile).family  # mode names, the autonomous modes, the id
     modes = (
         tuple(m.strip().upper() for m in args.modes.split(",") if m.strip())
         if args.modes
-        else DEFAULT_MODES[family]
+        else family.autonomous_modes
     )
-    expected_ap = 12 if family == "px4" else 3
+    expected_ap = family.mav_autopilot
     problems: list[str] = []
     present = []
     deadline = time.monotonic() + args.timeout
@@ -101,7 +95,7 @@ def preflight(bridge: Any, spec: Any, plan: Any, args: argparse.Namespace) -> li
                 f"{expected_ap} for profile {args.profile}"
             )
             continue
-        mode = mode_name(hb.autopilot, hb.custom_mode)
+        mode = family.mode_name(hb.custom_mode)
         if mode not in modes:
             problems.append(
                 f"vehicle {v.id} (sysid {v.sysid}): in mode {mode}, expected one of "
@@ -113,12 +107,11 @@ def preflight(bridge: Any, spec: Any, plan: Any, args: argparse.Namespace) -> li
                 "and never arms)"
             )
         present.append(v)
-    for v in present:  # positions: ask for the streams the bridge uses (real ArduPlane needs it)
-        if family == "ardupilot":
-            try:
-                request_streams(bridge.profile(v.id).ctx)
-            except Exception as e:  # a refusal is reported below as a missing position
-                problems.append(f"vehicle {v.id}: telemetry request failed: {e}")
+    for v in present:  # positions: ask for the streams the checks read (the profile knows)
+        try:
+            bridge.profile(v.id).request_preflight_streams()
+        except LinkError as e:  # a refusal is reported below as a missing position
+            problems.append(f"vehicle {v.id}: telemetry request failed: {e}")
     by_id = {vp.id: vp for vp in plan.vehicles}
     pos_deadline = time.monotonic() + args.timeout
     for v in present:

@@ -35,7 +35,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speedup", type=_positive, default=1.0, help="x real time (default 1)")
     p.add_argument("--duration", type=_positive, default=math.inf, help="simulated seconds")
     p.add_argument("--seed", type=int, default=0, help="turbulence seed (default 0)")
-    p.add_argument("--px4", action="store_true", help="PX4 personality instead of ArduPlane")
+    p.add_argument(
+        "--px4",
+        dest="personality",
+        action="store_const",
+        const="px4",
+        default="ardupilot",
+        help="PX4 personality instead of ArduPlane",
+    )
     p.add_argument("--processes", type=int, default=None, help="worker processes (default: cores)")
     p.set_defaults(func=run)
 
@@ -86,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
             speedup=args.speedup,
             duration_s=args.duration,
             seed=args.seed,
-            personality="px4" if args.px4 else "ardupilot",
+            personality=args.personality,
             processes=args.processes,
             on_ready=ready,
         )
