@@ -180,12 +180,12 @@ def _corridor_rows(plan: Plan) -> dict[str, list[Worst]]:
         if vid not in paths or tr.t_s.shape != t_ref.shape or len(paths[vid]) < 2:
             continue
         d = _polyline_distance(tr.north_m, tr.east_m, paths[vid])
-        out[vid] = [residual_row("corridor", tr.t_s, d, widths[vid] + 1e-9, as_margin=True)]
+        out[vid] = [residual_row("corridor", "m", tr.t_s, d, widths[vid] + 1e-9, as_margin=True)]
     for a, b, lo, hi in spacing:
         if a not in tracks or b not in tracks or tracks[a].t_s.shape != t_ref.shape:
             continue
         ta, tb = tracks[a], tracks[b]
         d = np.hypot(ta.north_m - tb.north_m, ta.east_m - tb.east_m)
-        row = residual_row("spacing", ta.t_s, np.maximum(lo - d, d - hi), 1e-9, as_margin=True)
+        row = residual_row("spacing", "m", ta.t_s, np.maximum(lo - d, d - hi), 1e-9, as_margin=True)
         out.setdefault(a, []).append(row)
     return out

@@ -130,7 +130,8 @@ def _radar_rows(plan: Plan, phantom: Track | None) -> dict[str, list[Worst]]:
         why = "the plan's radars block is not one {north_m, east_m, up_m} per vehicle"
     if why:
         return {
-            v.id: [Worst.skipped("los", why), Worst.skipped("between", why)] for v in plan.vehicles
+            v.id: [Worst.skipped("los", "rad", why), Worst.skipped("between", "1", why)]
+            for v in plan.vehicles
         }
     assert phantom is not None and isinstance(radars, list)
     out: dict[str, list[Worst]] = {}
@@ -139,18 +140,18 @@ def _radar_rows(plan: Plan, phantom: Track | None) -> dict[str, list[Worst]]:
             radar = (float(rd["north_m"]), float(rd["east_m"]), float(rd["up_m"]))
         except (KeyError, TypeError, ValueError):
             why = "its radar is not {north_m, east_m, up_m}"
-            out[v.id] = [Worst.skipped("los", why), Worst.skipped("between", why)]
+            out[v.id] = [Worst.skipped("los", "rad", why), Worst.skipped("between", "1", why)]
             continue
         t, ang, lam = line_of_sight(radar, v.track, phantom)
         if t.size == 0:
             why = "no sample time in common with the phantom"
-            out[v.id] = [Worst.skipped("los", why), Worst.skipped("between", why)]
+            out[v.id] = [Worst.skipped("los", "rad", why), Worst.skipped("between", "1", why)]
             continue
         out[v.id] = [
-            residual_row("los", t, ang, LOS_TOL_RAD),
+            residual_row("los", "rad", t, ang, LOS_TOL_RAD),
             # margin min(lam, 1 - lam) > 0: strictly between the radar and the phantom
             residual_row(
-                "between", t, np.maximum(-lam, lam - 1.0), 0.0, strict=True, as_margin=True
+                "between", "1", t, np.maximum(-lam, lam - 1.0), 0.0, strict=True, as_margin=True
             ),
         ]
     return out

@@ -93,7 +93,9 @@ def _slot_distance_rows(
             else:
                 err = np.maximum(err, e)
         if err is not None and worst_t is not None and err.size:
-            out[v.id] = [residual_row("slot_distance", worst_t, err, SLOT_TOL_M + 1e-12 * scale)]
+            out[v.id] = [
+                residual_row("slot_distance", "m", worst_t, err, SLOT_TOL_M + 1e-12 * scale)
+            ]
     return out
 
 
@@ -162,7 +164,7 @@ def slot_rows(plan: Plan) -> dict[str, list[Worst]] | None:
     if shapes is None:
         if "formation" in plan.extras:  # a rigid formation or reconfiguration without its slots
             why = "the plan has a formation block but no readable offsets (its slots)"
-            return {v.id: [Worst.skipped("slot_spacing", why)] for v in plan.vehicles}
+            return {v.id: [Worst.skipped("slot_spacing", "m", why)] for v in plan.vehicles}
         return None
     for vid, row in _spacing_rows(plan, shapes).items():
         out.setdefault(vid, []).append(row)

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from mission.verify.verdict import MISSION_UNITS, Worst
+from mission.verify.verdict import Worst
 from planner.core.plan import Plan, Track
 
 FloatArray = NDArray[np.float64]
@@ -24,16 +24,17 @@ FloatArray = NDArray[np.float64]
 
 def residual_row(
     name: str,
+    unit: str,
     t: FloatArray,
     r: FloatArray,
     tol: FloatArray | float,
     strict: bool = False,
     as_margin: bool = False,
 ) -> Worst:
-    """Worst of residuals ``r`` (per sample at times ``t``, s) against ``tol`` (same unit as
-    ``r``, per sample or one number): a mission-constraint row of :data:`MISSION_UNITS` name
-    ``name``; ``strict``: ``r == tol`` fails too; ``as_margin``: report it as the margin
-    ``tol - r`` only, like an envelope constraint."""
+    """Worst of residuals ``r`` (in ``unit``, per sample at times ``t``, s) against ``tol``
+    (same unit, per sample or one number): the mission-constraint row ``name``; ``strict``:
+    ``r == tol`` fails too; ``as_margin``: report it as the margin ``tol - r`` only, like an
+    envelope constraint."""
     tol_a = np.broadcast_to(np.asarray(tol, dtype=float), r.shape)
     slack = tol_a - r
     fails = slack <= 0 if strict else slack < 0
@@ -42,7 +43,7 @@ def residual_row(
     return Worst(
         name,
         float(slack[i]),
-        MISSION_UNITS[name],
+        unit,
         float(t[i]),
         float(tol_a[i]),
         int(np.count_nonzero(fails)),

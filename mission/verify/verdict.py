@@ -12,16 +12,6 @@ from typing import Any
 
 from mission.verify.margins import REL_TOL
 
-#: Mission-constraint checks, with the unit of their residuals.
-MISSION_UNITS: dict[str, str] = {
-    "los": "rad",
-    "between": "1",
-    "slot_distance": "m",
-    "slot_spacing": "m",
-    "corridor": "m",
-    "spacing": "m",
-}
-
 
 @dataclass(frozen=True)
 class Worst:
@@ -53,11 +43,10 @@ class Worst:
     not_applied: str = ""
 
     @classmethod
-    def skipped(cls, name: str, why: str) -> Worst:
-        """A required check that could not be applied, and why (never ok)."""
-        return cls(
-            name, math.nan, MISSION_UNITS.get(name, ""), math.nan, math.nan, 0, not_applied=why
-        )
+    def skipped(cls, name: str, unit: str, why: str) -> Worst:
+        """A required check ``name`` (residuals in ``unit``) that could not be applied, and why
+        (never ok)."""
+        return cls(name, math.nan, unit, math.nan, math.nan, 0, not_applied=why)
 
     @property
     def ok(self) -> bool:
