@@ -51,6 +51,11 @@ class VehicleStepError(RuntimeError):
         self.vehicle_id = vehicle_id
 
 
+class SitlLinkError(OSError):
+    """A SITL worker could not open a vehicle's link (a port in use, a host that does not
+    resolve): the mission's links are the cause, so it is the user's to fix."""
+
+
 class VehicleDiedError(RuntimeError):
     """One or more SITL vehicles stopped before the fleet did (their worker died or raised).
 
@@ -308,8 +313,9 @@ def _worker(
     try:
         fleet = Fleet(spec, only=ids, seed=seed, personality=personality, initial_mode=mode)
     except Exception as e:  # report the failure to the parent instead of dying silently
+        # an OSError is the mission's link (Fleet names the vehicle); anything else is a bug
         text = e.strerror if isinstance(e, OSError) and e.strerror else f"{type(e).__name__}: {e}"
-        conn.send(("error", text))
+        conn.send(("error", (isinstance(e, OSError), text)))
         return
     conn.send(("ok", fleet.addresses()))
     while not go.value:
@@ -329,6 +335,12 @@ def _worker(
         raise SystemExit(1) from None
     finally:
         fleet.close()
+
+
+def _start_error(payload: object) -> Exception:
+    """The parent's exception for a worker's ("error", (link_fault, text)) report."""
+    link_fault, text = payload  # type: ignore[misc]
+    return SitlLinkError(str(text)) if link_fault else RuntimeError(str(text))
 
 
 def _die_with_parent() -> None:
@@ -360,7 +372,10 @@ def run_sitl(
     released its ports) when this returns or raises.
 
     Raises:
-        RuntimeError: a worker failed to build its vehicles (message says why, e.g. the port).
+        SitlLinkError: a worker could not open a vehicle's link (message says why, e.g. the
+            port in use).
+        RuntimeError: a worker failed to build its vehicles otherwise, or died starting (a
+            bug, not the mission's fault).
         VehicleDiedError: a worker died or raised while flying (the others are stopped first).
     """
     ids = [v.id for v in spec.vehicles]
@@ -402,7 +417,7 @@ def run_sitl(
             reported.update(dead)
             deaths.append(f"{_vehicles(dead, sysids)} stopped: {why}")
         elif kind == "error":
-            raise RuntimeError(str(payload))
+            raise _start_error(payload)
 
     def dead_workers() -> list[str]:
         out = []
@@ -469,10 +484,11 @@ def run_sitl(
                     code = p.exitcode
                     how = f"killed by signal {-code}" if code and code < 0 else f"exit code {code}"
                     why = f"SITL worker (pid {p.pid}) died, {how}"
-                    started[k] = ("error", f"{_vehicles(groups[k], sysids)} stopped: {why}")
+                    why = f"{_vehicles(groups[k], sysids)} stopped: {why}"
+                    started[k] = ("error", (False, why))
         errors = [started[k][1] for k in sorted(started) if started[k][0] == "error"]
         if errors:
-            raise RuntimeError(str(errors[0]))
+            raise _start_error(errors[0])
         for _kind, payload in started.values():
             addresses.update(payload)  # type: ignore[arg-type]
         if not interrupted.is_set():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import re
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -202,3 +203,38 @@ def test_a_bug_before_the_verb_runs_is_internal(tmp_path: Path) -> None:
         fault="importlib:import_module:ImportError:broken install",
     )
     internal(res, "validate", "ImportError", "broken install")
+
+
+def test_a_sitl_port_in_use_is_bad_input(tmp_path: Path) -> None:
+    from _ports import formation_on_free_ports
+
+    path, ports = formation_on_free_ports(tmp_path, "m.yaml")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", ports[1]))
+        res = run(tmp_path, "sitl", str(path), "--duration", "1", "--processes", "2")
+    assert res.returncode == 2, res.stdout + res.stderr
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith(f"{path}: vehicles: vehicle b") and "in use" in lines[0]
+
+
+def test_a_bug_building_the_sitl_fleet_is_internal(tmp_path: Path) -> None:
+    # before: any worker exception became exit 2 "vehicles: RuntimeError: ..."
+    from _ports import formation_on_free_ports
+
+    path, _ = formation_on_free_ports(tmp_path, "m.yaml")
+    res = run(
+        tmp_path,
+        "sitl",
+        str(path),
+        "--duration",
+        "1",
+        fault="sim.fleet:build_vehicle:RuntimeError:no such trim",
+    )
+    assert res.returncode == 3, res.stdout + res.stderr
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, res.stderr
+    m = LINE.match(lines[0])
+    assert m is not None and m["verb"] == "sitl" and m["exc"] == "RuntimeError", lines[0]
+    assert "no such trim" in m["msg"]
+    assert "no such trim" in Path(m["path"]).read_text(encoding="utf-8")

@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     """Handler: validate the mission, start the fleet, wait, print the summary."""
     from mission.schema import load_mission
     from sim.endpoint import parse_link, read_signing_key
-    from sim.fleet import VehicleDiedError, key_path, run_sitl
+    from sim.fleet import SitlLinkError, VehicleDiedError, key_path, run_sitl
 
     spec = load_mission(args.mission)
     problems: list[Problem] = []
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except VehicleDiedError as e:
         died, t, summaries = e.lines, e.t_s, e.summaries
-    except RuntimeError as e:  # a worker could not build its vehicles: a port in use, ...
+    except SitlLinkError as e:  # a worker could not open a vehicle's link: a port in use, ...
         raise InputError([Problem(args.mission, 0, "vehicles", str(e))]) from e
     except OSError as e:  # port in use, bad host
         raise InputError([Problem(args.mission, 0, "vehicles.link", str(e))]) from e
