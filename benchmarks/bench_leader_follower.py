@@ -34,14 +34,16 @@ from planner.core.airframes import airframe
 from planner.core.envelope import admissibility
 from planner.core.plan import Track
 from planner.engine.registry import plan_mission
-from planner.problems.leader_follower.problem import (
+from planner.problems.leader_follower.closed_loop import run_closed_loop
+from planner.problems.leader_follower.controller import (
     FlightState,
     LeaderFollowerController,
     VirtualLeader,
+)
+from planner.problems.leader_follower.graphs import (
     assign_control_graph,
     communication_from_geometry,
     reassign,
-    run_closed_loop,
     visibility_from_geometry,
 )
 from planner.tracking import Measured, Tracker

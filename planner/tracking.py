@@ -251,7 +251,7 @@ def project_setpoint(
 
     ``last`` is the previous command (None for the first): its rate limits hold between the two
     (the steps of the module docstring). Shared by :class:`Tracker` and the leader-follower
-    laws (:mod:`planner.problems.leader_follower.problem`), so every closed-loop command goes
+    laws (:mod:`planner.problems.leader_follower.controller`), so every closed-loop command goes
     through one
     projection.
     """

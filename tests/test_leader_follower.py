@@ -26,19 +26,21 @@ from planner.core.envelope import admissibility
 from planner.core.spec import MissionSpec
 from planner.engine.problem import InfeasibleStartError
 from planner.engine.registry import plan_mission
-from planner.problems.leader_follower.problem import (
-    ControlGraph,
+from planner.problems.leader_follower.controller import (
     FlightState,
     LeaderFollowerController,
+    loiter_radius,
+)
+from planner.problems.leader_follower.graphs import (
+    ControlGraph,
     assign_control_graph,
     bfs_depth,
     choose_leader,
-    controller_from_plan,
-    loiter_radius,
     reassign,
     ss_condition,
     visibility_from_geometry,
 )
+from planner.problems.leader_follower.problem import controller_from_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "leader_follower_c172p_5.yaml"
@@ -476,7 +478,7 @@ def test_schema_converts_the_field_of_view():
 # --------------------------------------------------------------------------------------------
 def _one_pair_controller(rel: tuple[float, float]) -> LeaderFollowerController:
     from planner.core.airframes import airframe
-    from planner.problems.leader_follower.problem import VirtualLeader
+    from planner.problems.leader_follower.controller import VirtualLeader
 
     env = airframe("c172p").envelope
     t = np.array([0.0, 1000.0])

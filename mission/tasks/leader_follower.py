@@ -3,9 +3,9 @@ controller that flies it from telemetry (planner: :mod:`planner.problems.leader_
 
 In flight (:class:`LeaderFollowerFlight`, :meth:`LeaderFollower.flight_controller`) every tick
 the measured states of all vehicles go through
-:meth:`planner.problems.leader_follower.problem.LeaderFollowerController.update_graph`
+:meth:`planner.problems.leader_follower.controller.LeaderFollowerController.update_graph`
 (reassignment when the set of lost vehicles changed or a used edge is no longer visible) and
-:meth:`~planner.problems.leader_follower.problem.LeaderFollowerController.step`
+:meth:`~planner.problems.leader_follower.controller.LeaderFollowerController.step`
 (separation-bearing / separation-separation laws projected into each envelope), so a follower
 reacts to where its leaders really are, and a lost leader is replaced in flight.
 """
@@ -164,7 +164,7 @@ class LeaderFollowerFlight:
 
     def _states(self, states: Mapping[str, Any], t_s: float) -> list[Any] | None:
         """Controller states (plan time ``t_s``) of every vehicle; None while one is unknown."""
-        from planner.problems.leader_follower.problem import FlightState
+        from planner.problems.leader_follower.controller import FlightState
 
         out = []
         for vid in self.ids:
@@ -184,7 +184,7 @@ class LeaderFollowerFlight:
     def begin(self, holds: Mapping[str, TrackSetpoint], period_s: float) -> None:
         """Seed the rate limits with the hold commands sent before guidance (one period before
         the first step), so the first commands are rate-limited against what was really sent."""
-        from planner.problems.leader_follower.problem import FlightState
+        from planner.problems.leader_follower.controller import FlightState
 
         for vid, h in holds.items():
             k = self.index[vid]
