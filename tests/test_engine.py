@@ -1,4 +1,5 @@
-"""The distributed engine (planner.engine.problem): agents, messages, recursive feasibility."""
+"""The engines (planner.engine.distributed, .centralised, .loop, .transport) and the template
+problem (planner.engine._template): agents, messages, recursive feasibility."""
 
 from __future__ import annotations
 
