@@ -7,10 +7,10 @@ vehicle's measured state: ``leader_follower``'s control graph
 (:class:`mission.tasks.leader_follower.LeaderFollowerFlight`). :func:`flight_controller` asks
 the task registry (:data:`mission.tasks.TASKS`); nothing here names a mission type.
 
-Link cuts (:func:`link_cuts`): the mission's scheduled ``losses`` (``leader_follower``) and
-``FlightOptions.cut_links`` cut a vehicle's downlink at a plan time; the bridge then hears
-nothing from it, its failsafe declares it lost (telemetry timeout on the vehicle clock) and
-commands the DO_REPOSITION loiter, which still reaches the aircraft.
+Link cuts (:func:`link_cuts`): the cuts the mission's type schedules (``leader_follower``'s
+``losses``) and ``FlightOptions.cut_links`` cut a vehicle's downlink at a plan time; the bridge
+then hears nothing from it, its failsafe declares it lost (telemetry timeout on the vehicle
+clock) and commands the DO_REPOSITION loiter, which still reaches the aircraft.
 """
 
 from __future__ import annotations
@@ -27,14 +27,16 @@ from planner.core.spec import MissionSpec
 def link_cuts(spec: MissionSpec, cut_links: Mapping[str, float] | None) -> dict[str, float]:
     """Vehicle id -> plan time (s) at which its link is cut.
 
-    ``cut_links`` None: the mission's scheduled ``losses`` (``[{vehicle, at_s}]``, none for most
-    mission types); otherwise exactly ``cut_links``.
+    ``cut_links`` None: the cuts the mission's type schedules
+    (:meth:`mission.tasks.base.MissionTask.scheduled_link_cuts`: a ``leader_follower``'s
+    ``losses``, none for the other types); otherwise exactly ``cut_links``.
 
     Raises:
         ValueError: an unknown vehicle id or a negative / non-finite time.
     """
     if cut_links is None:
-        cuts = {str(x["vehicle"]): float(x["at_s"]) for x in spec.task.get("losses") or []}
+        task = TASKS.get(str(spec.task.get("type", "")))
+        cuts = task.scheduled_link_cuts(spec.task) if task is not None else {}
     else:
         cuts = {str(k): float(v) for k, v in cut_links.items()}
     ids = {v.id for v in spec.vehicles}

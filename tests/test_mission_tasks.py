@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from mission.controllers import flight_controller
+from mission.controllers import flight_controller, link_cuts
 from mission.schema import load_mission
 from mission.tasks import TASKS
 from mission.tasks.base import MissionTask
@@ -74,3 +74,17 @@ def test_verifier_takes_each_types_rows_from_its_task_module(example, rows):
         assert task.plan_rows(plan, phantom) is None
     before = [t for t in TASKS.values() if t.plan_rows_rank < task.plan_rows_rank]
     assert all(t.plan_rows(plan, phantom) is None for t in before)
+
+
+def test_scheduled_link_cuts_come_from_the_task_module():
+    """``link_cuts`` without ``--cut-link``: the cuts the mission's type schedules (the
+    leader-follower example's ``losses``), none for a type without them."""
+    lf = load_mission(EXAMPLES / "leader_follower_c172p_5.yaml")
+    want = {str(x["vehicle"]): float(x["at_s"]) for x in lf.task["losses"]}
+    assert want, "the example schedules a loss"
+    assert LeaderFollower.scheduled_link_cuts(lf.task) == want
+    assert link_cuts(lf, None) == want
+    assert link_cuts(lf, {}) == {}  # given cuts replace the scheduled ones
+    rigid = load_mission(EXAMPLES / "formation_c172p_4.yaml")
+    assert link_cuts(rigid, None) == {}
+    assert link_cuts(rigid, {"b": 12.5}) == {"b": 12.5}

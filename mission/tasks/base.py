@@ -307,6 +307,15 @@ class MissionTask(StrictModel):
         return None
 
     @classmethod
+    def scheduled_link_cuts(cls, task: Mapping[str, Any]) -> dict[str, float]:
+        """The link cuts the mission schedules: vehicle id -> plan time, s (none by default).
+
+        Args:
+            task: the mission's SI task dict (``MissionSpec.task``).
+        """
+        return {}
+
+    @classmethod
     def flight_controller(cls, spec: MissionSpec, plan: Plan) -> FlightController | None:
         """The per-step controller that flies this type (None: one tracker per vehicle along
         its planned track).

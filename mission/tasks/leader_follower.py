@@ -132,6 +132,15 @@ class LeaderFollower(FormationTask):
         return d
 
     @classmethod
+    def scheduled_link_cuts(cls, task: Mapping[str, Any]) -> dict[str, float]:
+        """The ``losses`` of the block: vehicle id -> plan time its link is cut, s.
+
+        Args:
+            task: the mission's SI task dict (``MissionSpec.task``).
+        """
+        return {str(x["vehicle"]): float(x["at_s"]) for x in task.get("losses") or []}
+
+    @classmethod
     def flight_controller(cls, spec: MissionSpec, plan: Plan) -> LeaderFollowerFlight | None:
         """The control graph's laws (:class:`LeaderFollowerFlight`) when the plan carries the
         virtual leader and slots (``extras["leader_follower"]``), else None (trackers).
