@@ -268,7 +268,9 @@ def sim_links(spec: MissionSpec, mission_ports: bool = False) -> dict[str, str]:
     return out
 
 
-def _measured(st: Any) -> Measured:
+def measured_state(st: Any) -> Measured:
+    """The tracker's :class:`Measured` from a bridge vehicle state (course and airspeed fall
+    back to heading and ground speed where not finite)."""
     course = st.course_rad if math.isfinite(st.course_rad) else st.heading_rad
     v = st.airspeed_mps if math.isfinite(st.airspeed_mps) else st.groundspeed_mps
     return Measured(st.time_boot_s, st.north_m, st.east_m, course, st.heading_rad, v)
@@ -464,7 +466,7 @@ def fly_sim(
                 for vid, trk in trackers.items():
                     st = states.get(vid)
                     if st is not None:
-                        sps[vid] = trk.update(_measured(st), t_cmd_s=t)
+                        sps[vid] = trk.update(measured_state(st), t_cmd_s=t)
             for vid, sp in sps.items():
                 commands[vid].add(sp)
                 batch[vid] = BridgeSetpoint(sp.airspeed_mps, sp.turn_rate_rps, sp.up_m, None, t)

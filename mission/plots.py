@@ -36,7 +36,7 @@ MAX_POINTS = 4000
 _COLORS = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C8", "C9")
 
 
-def _nice_interval(duration_s: float, markers: int = 8) -> float:
+def nice_interval(duration_s: float, markers: int = 8) -> float:
     """A 1/2/5 x 10^k interval giving about ``markers`` marks over ``duration_s``."""
     if duration_s <= 0:
         return 1.0
@@ -182,7 +182,9 @@ def _draw_orbits(ax: Axes, circ: dict[str, Any]) -> None:
     ax.plot([ce[-1]], [cn[-1]], "k+", ms=8, zorder=3)
 
 
-def _draw_tracks(ax: Axes, plan: Plan, flown: Mapping[str, Track] | None, interval: float) -> None:
+def draw_tracks(ax: Axes, plan: Plan, flown: Mapping[str, Track] | None, interval: float) -> None:
+    """Draw the plan's tracks on ``ax`` (east right, north up, m), the flown ones over them, with
+    time marks every ``interval`` s (also used by the flight report)."""
     vehicles = plan.vehicles
     many = len(vehicles) > 32
     span = 1.0
@@ -454,8 +456,8 @@ def render_plan(
         ax_tr = fig.add_subplot(gs[:, 0])
         ax_sh = ax_tr.inset_axes((0.02, 0.02, 0.3, 0.25)) if shapes else None
     durations = [float(tr.t_s[-1] - tr.t_s[0]) for _, _, tr in series if len(tr)]
-    interval = _nice_interval(max(durations) if durations else 1.0)
-    _draw_tracks(ax_tr, plan, flown, interval)
+    interval = nice_interval(max(durations) if durations else 1.0)
+    draw_tracks(ax_tr, plan, flown, interval)
     if ax_sh is not None:
         _draw_shapes(ax_sh, shapes, [v.id for v in plan.vehicles])
     first_v = first_w = None

@@ -318,7 +318,9 @@ def _amax(x: np.ndarray) -> float:
     return float(np.max(np.abs(x))) if x.size else math.nan
 
 
-def _setpoint_check(env: Envelope, cmd: dict[str, np.ndarray]) -> tuple[bool, int, dict, float]:
+def setpoint_check(env: Envelope, cmd: dict[str, np.ndarray]) -> tuple[bool, int, dict, float]:
+    """Every commanded setpoint (``cmd``: t_s, airspeed_mps, turn_rate_rps arrays) against
+    ``env``: (all admissible, bad count, worst margin per constraint, smallest margin)."""
     t, v, w = cmd["t_s"], cmd["airspeed_mps"], cmd["turn_rate_rps"]
     if t.size == 0:
         return True, 0, {}, math.nan
@@ -343,7 +345,7 @@ def build_report(record: FlightRecord) -> FlightReport:
             FlownSeries.from_states(states), compliance_limits(vp.airframe, vp.envelope)
         )
         cmd = record.commands[vp.id].arrays()
-        ok, bad, worst, norm = _setpoint_check(vp.envelope, cmd)
+        ok, bad, worst, norm = setpoint_check(vp.envelope, cmd)
         guided = cmd["t_s"] > record.t_guided_s + 1e-9
         tr = flown[vp.id]
         up_err = tr.up_m - np.interp(tr.t_s, vp.track.t_s, vp.track.up_m)
@@ -391,7 +393,7 @@ def render_report(rep: FlightReport, max_rows: int = 6) -> Figure:
     """The report figure: tracks planned vs flown; per vehicle airspeed and turn rate (plan,
     commanded, flown) with their bounds, and the flown-compliance margins over time; at the
     bottom the formation error over time and, for radar deception, the LOS residual."""
-    from mission.plots import _draw_tracks, _nice_interval
+    from mission.plots import draw_tracks, nice_interval
 
     rec = rep.record
     plan: Plan = rec.plan
@@ -401,7 +403,7 @@ def render_report(rep: FlightReport, max_rows: int = 6) -> Figure:
     gs = fig.add_gridspec(rows, 4, width_ratios=(1.5, 1, 1, 1))
     ax_tr = fig.add_subplot(gs[:-1, 0])
     dur = max(float(vp.track.t_s[-1]) for vp in plan.vehicles)
-    _draw_tracks(ax_tr, plan, rep.flown, _nice_interval(dur))
+    draw_tracks(ax_tr, plan, rep.flown, nice_interval(dur))
     ax_tr.set_title("tracks: plan (colour) vs flown (black)", fontsize=9)
     results = {v.id: v for v in rep.vehicles}
     first = None

@@ -195,7 +195,7 @@ def _fly(
     (:func:`_rejoin_problem`), else loitered by the failsafe's loiter.  ``on_start(t_unix)``
     is called once plan t = 0 is fixed (a fresh flight)."""
     from autopilot_bridge import Setpoint as BridgeSetpoint
-    from mission.flight import CommandLog, _measured, plan_end_s
+    from mission.flight import CommandLog, measured_state, plan_end_s
     from planner.tracking import AUTOPILOT_GAINS, Tracker
     from planner.tracking import Setpoint as TrackSetpoint
 
@@ -249,7 +249,7 @@ def _fly(
             st = states.get(vid)
             if st is None:
                 continue
-            m = _measured(st)
+            m = measured_state(st)
             # live: the measurement's plan time is its arrival on our clock
             m = type(m)(
                 st.t_s - t0, m.north_m, m.east_m, m.course_rad, m.heading_rad, m.airspeed_mps
@@ -496,9 +496,9 @@ def _report(
     tlog_name: str = "flight.tlog",
 ) -> int:
     from mission.atomic import write_text
-    from mission.commands.replay import _table, analyse
+    from mission.commands.replay import analyse, report_table
     from mission.planfile import write_plan
-    from mission.report import _setpoint_check
+    from mission.report import setpoint_check
 
     write_plan(out / "plan.json", plan)
     lost = {e.vehicle: e.t_s - t0 for e in bridge.losses()}
@@ -513,7 +513,7 @@ def _report(
     setpoints = {}
     ok = verdict is None or verdict.ok
     for vp in plan.vehicles:
-        good, bad, _worst, norm = _setpoint_check(vp.envelope, logs[vp.id].arrays())
+        good, bad, _worst, norm = setpoint_check(vp.envelope, logs[vp.id].arrays())
         ok &= good
         arr = logs[vp.id].arrays()
         track_s = arr["t_s"] >= 0.0  # the tracker's errors over the plan (not the hold)
@@ -534,7 +534,7 @@ def _report(
     rep["complete"] = not rep["losses"]  # no vehicle left the formation
     report_name = "report.json" if tlog_name == "flight.tlog" else f"report-{tlog_name[7:-5]}.json"
     write_text(out / report_name, json.dumps(rep, indent=2, allow_nan=False) + "\n")
-    print(_table(rep))
+    print(report_table(rep))
     for e in rep["losses"]:
         print(f"fly: vehicle {e['vehicle']} lost at t = {e['t_s']:.1f} s: {e['reason']}")
     verdict_s = "compliant" if ok else "NOT compliant"

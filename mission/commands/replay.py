@@ -341,7 +341,8 @@ def _spacing(plan: Plan) -> float:
     return best
 
 
-def _table(rep: dict[str, Any]) -> str:
+def report_table(rep: dict[str, Any]) -> str:
+    """The human-readable table of a replay/flight report dict (``report.json``'s content)."""
     lines = [f"{rep['tlog']}: {rep['log']['records']} records, t = 0 at {rep['time_zero']}"]
     for v in rep["vehicles"]:
         span = (v["t_end_s"] or 0) - (v["t_start_s"] or 0)
@@ -439,7 +440,7 @@ def run(args: argparse.Namespace) -> int:
         json.dump(rep, sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
     else:
-        print(_table(rep))
+        print(report_table(rep))
     sys.stdout.flush()
     if args.to:
         n = restream(args.tlog, args.to, 1.0 if args.rate is None else args.rate)

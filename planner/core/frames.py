@@ -29,32 +29,6 @@ def wrap_2pi(a: ArrayLike) -> NDArray[np.float64]:
     return np.asarray(a, dtype=float) % (2 * math.pi)
 
 
-def heading_unit(heading_rad: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(north, east) components of the unit vector along ``heading_rad``."""
-    h = np.asarray(heading_rad, dtype=float)
-    return np.cos(h), np.sin(h)
-
-
-def heading_of(north: ArrayLike, east: ArrayLike) -> NDArray[np.float64]:
-    """Heading (rad, clockwise from north, in [-pi, pi)) of the vector (north, east)."""
-    return np.arctan2(np.asarray(east, dtype=float), np.asarray(north, dtype=float))
-
-
-def ned_from_neu(north: float, east: float, up: float) -> tuple[float, float, float]:
-    """North/east/up -> north/east/down."""
-    return north, east, -up
-
-
-def neu_from_ned(north: float, east: float, down: float) -> tuple[float, float, float]:
-    """North/east/down -> north/east/up."""
-    return north, east, -down
-
-
-def enu_from_neu(north: float, east: float, up: float) -> tuple[float, float, float]:
-    """North/east/up -> east/north/up (ENU, as ROS and pymap3d's *enu* functions use)."""
-    return east, north, up
-
-
 @dataclass(frozen=True)
 class LocalFrame:
     """Local tangent plane at a geodetic origin.
