@@ -2,7 +2,7 @@
 
 Above the profile modules (it imports them), so nothing in the package imports back up into a
 module that imports it: the intra-package import graph stays acyclic
-(``tests/test_bridge_imports.py``).
+(``tests/bridge/test_bridge_imports.py``).
 """
 
 from __future__ import annotations

@@ -76,7 +76,7 @@ the autopilot (this SITL build aborts on a NaN parameter).
 :func:`jsbsim_stall` and :func:`jsbsim_turn` fly items 1 and 2 on our JSBSim model of the same
 physics (sim/aircraft/ardupilot_plane) with :mod:`sim.vehicle`'s inner loop and the same
 analysis, so the model can be compared with the real aircraft
-(tests/test_airframe_ardupilot_plane.py).
+(tests/planner/test_airframe_ardupilot_plane.py).
 """
 
 from __future__ import annotations

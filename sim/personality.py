@@ -24,9 +24,9 @@ Times are simulation seconds (the endpoint passes its vehicle's clock), so a run
 deterministic however fast it goes.
 
 :class:`ArduPlane` follows ArduPlane 4.7 as measured against the real ArduPlane SITL binary
-(``tests/test_conformance_ardupilot.py`` runs the same exchanges against both; ``sim/README.md``
-lists what still differs and why); :class:`Px4` is a fixed-wing PX4 with OFFBOARD by
-SET_ATTITUDE_TARGET and COM_OF_LOSS_T.
+(``tests/real_autopilot/test_conformance_ardupilot.py`` runs the same exchanges against both;
+``sim/README.md`` lists what still differs and why); :class:`Px4` is a fixed-wing PX4 with
+OFFBOARD by SET_ATTITUDE_TARGET and COM_OF_LOSS_T.
 """
 
 from __future__ import annotations

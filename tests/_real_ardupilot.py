@@ -1,8 +1,8 @@
 """Formation flights against the real ArduPlane SITL through ``skyform fly --confirm``.
 
-Shared by the acceptance tests (tests/test_real_arduplane_flights.py) and the closed-loop
-benchmark against the real autopilot (benchmarks/bench_real_arduplane.py).  The flow is what a
-user of ArduPilot does, with the real binaries and the real CLI:
+Shared by the acceptance tests (tests/real_autopilot/test_real_arduplane_flights.py) and the
+closed-loop benchmark against the real autopilot (benchmarks/bench_real_arduplane.py).  The flow
+is what a user of ArduPilot does, with the real binaries and the real CLI:
 
 1. one ``arduplane`` process per vehicle (:mod:`sim.arduplane`), homes laid out like the
    formation's slots (heading north), so the take-offs, started together, fly the formation;

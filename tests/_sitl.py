@@ -6,13 +6,15 @@ import math
 import os
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")  # mavutil speaks MAVLink 1 unless told (no signing)
 from pymavlink import mavutil
 from pymavlink.quaternion import QuaternionBase
 
+from mission.schema import load_mission
 from planner.core.airframes import AIRFRAMES
 from planner.core.spec import InitialState, MissionSpec, VehicleSpec, WindSpec
 from sim.fleet import Fleet
@@ -120,3 +122,27 @@ def drain(c: mavutil.mavfile, types: tuple[str, ...]) -> list:
         if m is None:
             return out
         out.append(m)
+
+
+@contextmanager
+def cruising_fleet(
+    mission: Path, only: list[str] | None = None, setup: Callable[[Fleet], None] | None = None
+) -> Iterator[Fleet]:
+    """The mission file's fleet cruising (wings level, an autopilot mode) at real time, in a thread.
+
+    mission: the mission YAML; only: vehicle ids to serve (all when None); setup: called with
+    the fleet before it runs.  Used by test_flight_fly and test_fly_connections."""
+    fleet = Fleet(load_mission(mission), only=only, initial_mode="CRUISE")
+    if setup is not None:
+        setup(fleet)
+    stop = threading.Event()
+    th = threading.Thread(
+        target=fleet.run, kwargs={"speedup": 1.0, "should_stop": stop.is_set}, daemon=True
+    )
+    th.start()
+    try:
+        yield fleet
+    finally:
+        stop.set()
+        th.join(10)
+        fleet.close()

@@ -5,7 +5,7 @@ This is deliberately a second code path, not a call into
 each constraint is written out on its own, from the physics, in the form a reviewer would check
 by hand (bank angle of a coordinated level turn, turn radius in metres, load factor
 ``n = 1/cos(bank)``), so that a bug in either implementation shows up as a disagreement
-(``tests/test_verify.py`` cross-checks both on random samples).
+(``tests/verify/test_verify.py`` cross-checks both on random samples).
 
 The checks live in their own modules: the envelope margins in
 :mod:`mission.verify.margins`, the kinematic consistency in :mod:`mission.verify.consistency`,

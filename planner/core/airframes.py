@@ -113,8 +113,8 @@ AIRFRAMES: dict[str, Airframe] = {
     # ArduPilot SITL's built-in "plane" (2 kg, SIM_Plane physics) flown by the real autopilot
     # (ArduPlane V4.7.0-dev, plane.parm): every limit below comes from
     # sim/data/arduplane_plane.json, written by sim/measure_arduplane.py from the autopilot's own
-    # telemetry (method in its docstring); tests/test_airframe_ardupilot_plane.py checks this
-    # entry against that file.
+    # telemetry (method in its docstring); tests/planner/test_airframe_ardupilot_plane.py checks
+    # this entry against that file.
     # Airspeeds: the autopilot speaks EAS (airspeed sensor, GUIDED_CHANGE_SPEED, AIRSPEED_MIN/MAX),
     # the planner TAS.  Measured EAS are converted with the ISA density at 600 m AMSL (the
     # missions' height over the 510 m home: TAS = 1.029 EAS), where a TAS limit is the stricter

@@ -1,8 +1,8 @@
 """Template of a new problem: the contract of :mod:`planner.engine.problem`, as working code.
 
 Copy this module into ``planner/problems/<type>/problem.py`` and replace the speed-change
-mission by yours.  It runs (``tests/test_engine.py`` plans it through both engines and checks
-that :data:`REQUIRED_PROBLEM_METHODS` and :data:`REQUIRED_AGENT_METHODS` are exactly the
+mission by yours.  It runs (``tests/planner/test_engine.py`` plans it through both engines and
+checks that :data:`REQUIRED_PROBLEM_METHODS` and :data:`REQUIRED_AGENT_METHODS` are exactly the
 abstract methods of :class:`~planner.engine.problem.Problem` and
 :class:`~planner.engine.problem.Agent`, so this text cannot drift from the contract).
 

@@ -74,7 +74,7 @@ sinusoidal gusts); each vehicle flies at its initial altitude; the orbits are pa
 **Liveness** (that every vehicle eventually joins) is not proved: a vehicle keeps holding,
 safely, while no join candidate passes the checks (the plan reports who joined and when).
 Measured instead: in 1,500 random 2-5 vehicle missions (the hypothesis strategy of
-``tests/test_circular_formation.py``: starts 1.6-3.2 km out with any heading, one or two
+``tests/planner/test_circular_formation.py``: starts 1.6-3.2 km out with any heading, one or two
 orbits, calm/steady/gusty wind, fixed or moving centre) every vehicle joined; the mission's
 last join came at 360 s (median), 583 s (95th percentile), 928 s (worst); the ring starts
 of ``benchmarks/bench_circular.py`` join all of N = 3..48.  Two heuristics help and never

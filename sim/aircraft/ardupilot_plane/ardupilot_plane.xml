@@ -52,7 +52,7 @@
   below 20 deg); ground contacts (skyform starts the model in the air); the beta-dependence of the
   drag's direction (JSBSim rotates wind-axis forces by alpha and beta, SIM_Plane by alpha only).
   Checked: JSBSim trims it level from 9 to 31 m/s and the skyform inner loop flies it
-  (tests/test_airframe_ardupilot_plane.py); it is a reproduction of a debugging model, "not even
+  (tests/planner/test_airframe_ardupilot_plane.py); it is a reproduction of a debugging model, "not even
   close to reality" in its authors' words, meant for comparing our SITL with ArduPilot's.
 -->
 <?xml-stylesheet type="text/xsl" href="http://jsbsim.sourceforge.net/JSBSim.xsl"?>

@@ -41,8 +41,8 @@
   - stall flag: JSBSim's built-in aero/stall-hyst-norm via hysteresis_limits (sets above 13 deg,
     clears below 9 deg), like the c172p model.
   The model was checked only in that JSBSim trims it in level flight from 10 to 26 m/s with the
-  motor on, and the skyform inner loop flies it (tests/test_envelope_derive.py,
-  tests/test_compliance.py); it is meant for simulation studies, not for certifying an aircraft.
+  motor on, and the skyform inner loop flies it (tests/planner/test_envelope_derive.py,
+  tests/verify/test_compliance.py); it is meant for simulation studies, not for certifying an aircraft.
 -->
 <?xml-stylesheet type="text/xsl" href="http://jsbsim.sourceforge.net/JSBSim.xsl"?>
 <fdm_config name="skywalker_x8" version="2.0" release="ALPHA"
