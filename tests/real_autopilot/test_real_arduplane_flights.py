@@ -14,10 +14,10 @@ the vehicle whose link is cut, the tlog recorded on the autopilot's own second c
   both ways mid-flight: the two go on in formation; the third, unreachable, loiters on its own
   at the altitude last commanded, on a circle the envelope admits (ArduPlane's fallback loiter
   point, kept next to the aircraft by the bridge while the link was up).  Its flight is held to
-  the envelope up to the lapse of the last roll override; after it ArduPlane flies alone, and
-  its hand-over to the loiter turned inside r_min in about 1 flight in 5 (an xfail, open in
-  issue 11) until the loiter circled the way the aircraft turns.  The same flight mirrored (a
-  left turn) checks that ArduPlane flies the counter-clockwise loiter it is asked for.
+  the envelope before and after the lapse of the last roll override, when ArduPlane flies alone
+  (its hand-over to the loiter turned inside r_min in about 1 flight in 5 until the loiter
+  circled the way the aircraft turns).  The same flight mirrored (a left turn) checks that
+  ArduPlane flies the counter-clockwise loiter it is asked for.
 """
 
 from __future__ import annotations
@@ -226,8 +226,7 @@ def test_link_cut_both_ways_loiters_at_the_commanded_altitude(tmp_path, turn):
     on_its_own = ft.t_record_s >= lapse_unix_s - 1.0  # overlap: the checks' smoothing windows
     res = verify_flight(series(on_its_own), env_limits)
     print("on its own:", "; ".join(res.lines()))
-    if not res.compliant:
-        # Open (issue 11): in about 1 flight in 5 the real ArduPlane's own hand-over from the
-        # lapsed roll override to its L1 loiter turns inside r_min for ~1 s (by 21-32 m, at
-        # 2-3 s after the cut), whatever the loiter's radius (1.3 x and 2 x r_min alike)
-        pytest.xfail(f"ArduPlane's own hand-over to the fallback loiter: {res.lines()}")
+    # ArduPlane on its own, its hand-over from the lapsed roll override included: until the
+    # fallback loiter circled the way the aircraft turns, this turned inside r_min in about 1
+    # flight in 5 (3 of ~14, by 21-32 m, 2-3 s after the cut); since, 14 of 14 (+60..+65 m)
+    assert res.compliant, res.lines()
