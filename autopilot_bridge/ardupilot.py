@@ -84,8 +84,9 @@ FALLBACK_PERIOD_S = 0.5
 #: flies those loiters with its own L1 loop, which banks past the circle's steady bank while it
 #: takes over.  Against the real ArduPlane (plane model, 18 m/s) the worst turn-radius margin of
 #: the cut-link flights that stayed compliant was +2..+19 m at 1.3 x and +35..+60 m at 2 x; the
-#: violations (1 flight in 5, -21..-32 m, both factors) fall in the ~1 s hand-over from the
-#: lapsed roll override, which the radius does not cure (open: issue 11)
+#: violations (1 flight in 5, -21..-32 m, both factors) fell in the ~1 s hand-over from the
+#: lapsed roll override, which the radius did not cure: a clockwise loiter joined from a left
+#: bank (now the loiter turns the way the aircraft turns, :func:`loiter_direction_ccw`)
 LOITER_FACTOR_FLOOR = 2.0
 
 
