@@ -610,9 +610,12 @@ def test_random_missions_plan_with_zero_violations(spec):
     lost = spec.task["losses"][0]["vehicle"]
     last_mode = plan.extras["leader_follower"]["graphs"][-1]["vehicles"][lost]["mode"]
     t_end = float(plan.vehicles[0].track.t_s[-1])
-    if spec.task["losses"][0]["at_s"] <= t_end:
+    # a cut takes effect at the first control step at or after its time; a cut at the last
+    # sample (the goal reached at that very step: hypothesis found at_s = t_end = 96.5) has no
+    # step after it, so it is "before the end" only when strictly earlier
+    if spec.task["losses"][0]["at_s"] < t_end:
         assert last_mode == "lost"
-    else:  # the plan ended (goal reached) before the scheduled cut
+    else:  # the plan ended (goal reached) at or before the scheduled cut
         assert last_mode != "lost"
 
 
