@@ -1,4 +1,4 @@
-"""Flight logs back into tracks: rebuild, compare with the plan, re-stream.
+"""Flight logs back into tracks: rebuild them (for the track metrics of mission.verify), re-stream.
 
 :func:`load_flight` reads a tlog (ours or anyone's, see :mod:`autopilot_bridge.tlog`) and
 rebuilds one flown track per vehicle system id with the same :class:`TelemetryTracker` the live
