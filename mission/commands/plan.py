@@ -98,7 +98,6 @@ def run(args: argparse.Namespace) -> int:
     from mission.schema import load_mission
     from planner.engine.problem import InfeasibleStartError
     from planner.engine.registry import plan_mission
-    from planner.problems.reconfiguration.shapes import ShapeChangeError
 
     # every output is checked before the (possibly long) planning starts
     check_output_file(args.output, "-o")
@@ -112,10 +111,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         with _Planning(f"plan {spec.name}", steps, enabled=not quiet):
             plan = plan_mission(spec, distributed=not args.centralised)
-    except (InfeasibleStartError, ShapeChangeError) as e:
-        # only these say the mission cannot be planned safely (CorridorError and the rigid
-        # formation's AltitudeProfileError are InfeasibleStartErrors); any other exception, a
-        # bare ValueError or KeyError included, is a bug and exits 3 as one (mission/cli.py)
+    except InfeasibleStartError as e:
+        # only this says the mission cannot be planned safely (every planner package's typed
+        # refusal subclasses it: CorridorError, AltitudeProfileError, ShapeChangeError); any
+        # other exception, a bare ValueError or KeyError included, is a bug and exits 3 as one
+        # (mission/cli.py)
         raise InputError(Problem(args.mission, 0, "mission", f"cannot plan: {e}")) from None
     write_plan(args.output, plan)
     if args.plot:

@@ -103,11 +103,10 @@ def plan_or_fail(spec: Any, mission: str) -> Any:
     """Plan ``spec``; a mission that cannot be planned is bad input (exit 2)."""
     from planner.engine.problem import InfeasibleStartError
     from planner.engine.registry import plan_mission
-    from planner.problems.reconfiguration.shapes import ShapeChangeError
 
     try:
         return plan_mission(spec)
-    except (InfeasibleStartError, ShapeChangeError) as e:
+    except InfeasibleStartError as e:
         # typed only: any other exception is a bug and exits 3 as one (mission/cli.py)
         raise InputError(Problem(mission, 0, "mission", f"cannot plan: {e}")) from None
 

@@ -13,11 +13,15 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.engine.problem import InfeasibleStartError
+
 FloatArray = NDArray[np.float64]
 
 
-class ShapeChangeError(ValueError):
-    """A shape (or a change between shapes) would bring two vehicles too close."""
+class ShapeChangeError(InfeasibleStartError):
+    """A shape (or a change between shapes) would bring two vehicles too close: the mission
+    cannot be planned safely (a typed planning refusal, like every
+    :class:`~planner.engine.problem.InfeasibleStartError`)."""
 
 
 def segment_min_distance(p: FloatArray, q: FloatArray) -> tuple[float, int, int]:
