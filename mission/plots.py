@@ -1,11 +1,17 @@
 """Figures of a plan (and, optionally, of what was flown), in the spirit of seed 000's figures.
 
 One figure: on the left the tracks in the local plane (east on x, north on y, equal aspect) with
-vehicle markers and heading arrows at regular times, formation snapshots joining the vehicles
-at those times, and for radar deception the phantom, the radars and the lines of sight
-radar -> vehicle -> phantom; on the right, per vehicle (and phantom), airspeed and turn rate over
-time with their bounds: v_min/v_max, the stall floor ``stall_margin * Vs * sqrt(n)`` at the
-flown load factor, and the +/- turn-rate limit of the envelope at the flown speed.
+vehicle markers and heading arrows at regular times and formation snapshots joining the vehicles
+at those times; on the right, per vehicle, airspeed and turn rate over time with their bounds:
+v_min/v_max, the stall floor ``stall_margin * Vs * sqrt(n)`` at the flown load factor, and the
++/- turn-rate limit of the envelope at the flown speed.
+
+What a mission type adds (radar deception's phantom, radars and lines of sight, a circular
+formation's orbits, a corridor's or a spherical formation's extra row...) is drawn by its task
+module (``mission/tasks/<type>.py``) through the drawing hooks of
+:class:`mission.tasks.base.MissionTask`; this module asks the hooks of the plan's type
+(:func:`mission.tasks.plan_task`) and knows no type itself. The desired slots (``offsets`` or
+``shapes``, written by every formation type) are drawn here.
 
 Uses matplotlib's object API (no pyplot state, Agg rendering) and writes the file atomically.
 """
@@ -16,6 +22,7 @@ import io
 import math
 import os
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +31,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from mission.atomic import write_bytes
+from mission.tasks import plan_task
+from mission.tasks.base import MissionTask
 from planner.core.envelope import Envelope
 from planner.core.plan import Plan, Track
 
@@ -59,41 +68,6 @@ def _marker_indices(t: np.ndarray, interval: float) -> np.ndarray:
     marks = np.arange(t[0], t[-1] + 1e-9, interval)
     idx = np.searchsorted(t, marks)
     return np.unique(np.clip(idx, 0, t.size - 1))
-
-
-def _series(plan: Plan) -> list[tuple[str, Envelope, Track]]:
-    """(label, envelope, track) of every vehicle, then the phantom when it has an envelope."""
-    out = [(v.id, v.envelope, v.track) for v in plan.vehicles]
-    ph = plan.extras.get("phantom")
-    if isinstance(ph, dict) and "t_s" in ph:
-        try:
-            track = Track.from_dict(ph)
-            env = Envelope.from_dict(ph["envelope"]) if "envelope" in ph else None
-        except (KeyError, TypeError, ValueError):
-            return out
-        if env is not None:
-            out.append(("phantom", env, track))
-    return out
-
-
-def _phantom_track(plan: Plan) -> Track | None:
-    ph = plan.extras.get("phantom")
-    if isinstance(ph, dict):
-        try:
-            return Track.from_dict(ph)
-        except (KeyError, TypeError, ValueError):
-            return None
-    return None
-
-
-def _radars(plan: Plan) -> list[tuple[float, float]]:
-    out = []
-    for r in plan.extras.get("radars") or []:
-        try:
-            out.append((float(r["north_m"]), float(r["east_m"])))
-        except (KeyError, TypeError, ValueError):
-            continue
-    return out
 
 
 def _offset_shapes(plan: Plan) -> list[tuple[str, dict[str, tuple[float, float]]]]:
@@ -156,60 +130,86 @@ def _arrow_length(default: float, tr: Track, interval: float) -> float:
     return min(default, 0.5 * float(np.mean(np.abs(tr.airspeed_mps))) * interval)
 
 
-def _draw_orbits(ax: Axes, circ: dict[str, Any]) -> None:
-    """A circular formation's orbits (about the centre's final position) and the centre's path."""
-    try:
-        cn = np.asarray(circ["centre"]["north_m"], dtype=float)
-        ce = np.asarray(circ["centre"]["east_m"], dtype=float)
-        radii = [float(o["radius_m"]) for o in circ["orbits"]]
-    except (KeyError, TypeError, ValueError):
-        return  # not drawable; the tracks still are
-    if cn.size == 0:
-        return
-    a = np.linspace(0.0, 2.0 * np.pi, 361)
-    for k, r in enumerate(radii):
-        ax.plot(
-            ce[-1] + r * np.sin(a),
-            cn[-1] + r * np.cos(a),
-            color="k",
-            lw=0.8,
-            ls=":",
-            zorder=1,
-            label="orbits" if k == 0 else None,
+@dataclass(frozen=True)
+class TrackPanel:
+    """The tracks panel (east right, north up, m) as a mission type's drawing hooks get it
+    (:meth:`mission.tasks.base.MissionTask.draw_under_tracks` and the others), with the
+    figure's conventions so that what a type adds looks like the rest.
+
+    Attributes:
+        ax: the panel's axes.
+        interval_s: time between the marks on the tracks, s.
+        arrow_m: the longest heading arrow, m (a share of the panel's span).
+    """
+
+    ax: Axes
+    interval_s: float
+    arrow_m: float
+
+    @staticmethod
+    def color(j: int) -> str:
+        """The figure's colour of the ``j``-th vehicle (or radar, path...), cycling."""
+        return _COLORS[j % len(_COLORS)]
+
+    @staticmethod
+    def stride(n: int) -> int:
+        """The step through ``n`` samples that draws at most :data:`MAX_POINTS` of them."""
+        return _stride(n)
+
+    def marks(self, t: np.ndarray) -> np.ndarray:
+        """Indices of the samples of times ``t`` (s) nearest to every ``interval_s``."""
+        return _marker_indices(t, self.interval_s)
+
+    def draw_headings(self, tr: Track, idx: np.ndarray, color: str) -> None:
+        """Heading arrows of ``tr`` at its samples ``idx`` (at most ``arrow_m`` long and
+        never longer than half a mark spacing)."""
+        a = _arrow_length(self.arrow_m, tr, self.interval_s)
+        self.ax.quiver(
+            tr.east_m[idx],
+            tr.north_m[idx],
+            a * np.sin(tr.heading_rad[idx]),
+            a * np.cos(tr.heading_rad[idx]),
+            color=color,
+            angles="xy",
+            scale_units="xy",
+            scale=1.0,
+            width=0.003,
+            zorder=3,
         )
-    if np.ptp(cn) > 0 or np.ptp(ce) > 0:
-        ax.plot(ce, cn, color="k", lw=1.0, ls="--", zorder=1, label="centre")
-    ax.plot([ce[-1]], [cn[-1]], "k+", ms=8, zorder=3)
 
 
-def draw_tracks(ax: Axes, plan: Plan, flown: Mapping[str, Track] | None, interval: float) -> None:
+def _task_of(plan: Plan) -> type[MissionTask]:
+    """The task model whose drawing hooks draw ``plan`` (the base's no-op hooks when its type
+    is not recognised)."""
+    return plan_task(plan) or MissionTask
+
+
+def draw_tracks(
+    ax: Axes, plan: Plan, flown: Mapping[str, Track] | None, interval: float
+) -> TrackPanel:
     """Draw the plan's tracks on ``ax`` (east right, north up, m), the flown ones over them, with
-    time marks every ``interval`` s (also used by the flight report)."""
+    time marks every ``interval`` s and what the plan's mission type adds (its task module's
+    :meth:`~mission.tasks.base.MissionTask.draw_under_tracks` and
+    :meth:`~mission.tasks.base.MissionTask.draw_over_tracks`); also used by the flight report.
+    Returns the panel as the type's other drawing hooks get it."""
+    task = _task_of(plan)
     vehicles = plan.vehicles
     many = len(vehicles) > 32
     span = 1.0
     all_n = [v.track.north_m for v in vehicles]
     all_e = [v.track.east_m for v in vehicles]
-    ph = _phantom_track(plan)
-    if ph is not None:
-        all_n.append(ph.north_m)
-        all_e.append(ph.east_m)
-    radars = _radars(plan)
-    if radars:
-        all_n.append(np.array([r[0] for r in radars]))
-        all_e.append(np.array([r[1] for r in radars]))
+    for n, e in task.plot_extent(plan):
+        all_n.append(n)
+        all_e.append(e)
     cat_n = np.concatenate(all_n) if all_n else np.zeros(1)
     cat_e = np.concatenate(all_e) if all_e else np.zeros(1)
     if cat_n.size:
         span = max(float(np.ptp(cat_n)), float(np.ptp(cat_e)), 1.0)
-    arrow = 0.03 * span
+    panel = TrackPanel(ax, interval, 0.03 * span)
 
-    circ = plan.extras.get("circular")
-    if isinstance(circ, dict):
-        _draw_orbits(ax, circ)
-    # formation snapshots, under everything else (not for radar deception: no formation; not for
-    # orbits, where the orbits themselves are drawn)
-    if len(vehicles) >= 2 and ph is None and not isinstance(circ, dict):
+    task.draw_under_tracks(panel, plan)
+    # formation snapshots, under everything else (unless the type draws its own geometry)
+    if len(vehicles) >= 2 and task.plot_snapshots:
         t0 = vehicles[0].track.t_s
         for k in _marker_indices(t0, interval):
             pts_n, pts_e = [], []
@@ -222,7 +222,7 @@ def draw_tracks(ax: Axes, plan: Plan, flown: Mapping[str, Track] | None, interva
 
     for j, v in enumerate(vehicles):
         tr = v.track
-        c = _COLORS[j % len(_COLORS)]
+        c = panel.color(j)
         s = _stride(len(tr))
         ax.plot(
             tr.east_m[::s],
@@ -247,67 +247,8 @@ def draw_tracks(ax: Axes, plan: Plan, flown: Mapping[str, Track] | None, interva
         if not many:
             k = _marker_indices(tr.t_s, interval)
             ax.plot(tr.east_m[k], tr.north_m[k], "o", color=c, ms=3.5, zorder=3)
-            a = _arrow_length(arrow, tr, interval)
-            ax.quiver(
-                tr.east_m[k],
-                tr.north_m[k],
-                a * np.sin(tr.heading_rad[k]),
-                a * np.cos(tr.heading_rad[k]),
-                color=c,
-                angles="xy",
-                scale_units="xy",
-                scale=1.0,
-                width=0.003,
-                zorder=3,
-            )
-
-    if ph is not None:
-        s = _stride(len(ph))
-        ax.plot(
-            ph.east_m[::s], ph.north_m[::s], color="k", lw=1.6, ls="--", label="phantom", zorder=2
-        )
-        k = _marker_indices(ph.t_s, interval)
-        ax.plot(ph.east_m[k], ph.north_m[k], "D", color="k", ms=4, zorder=3)
-        a = _arrow_length(arrow, ph, interval)
-        ax.quiver(
-            ph.east_m[k],
-            ph.north_m[k],
-            a * np.sin(ph.heading_rad[k]),
-            a * np.cos(ph.heading_rad[k]),
-            color="k",
-            angles="xy",
-            scale_units="xy",
-            scale=1.0,
-            width=0.003,
-            zorder=3,
-        )
-        # lines of sight radar -> phantom (each passes through its vehicle)
-        for j, (rn, re) in enumerate(radars):
-            c = _COLORS[j % len(_COLORS)]
-            for kk in k:
-                if kk < len(ph):
-                    ax.plot(
-                        [re, ph.east_m[kk]],
-                        [rn, ph.north_m[kk]],
-                        color=c,
-                        lw=0.5,
-                        alpha=0.5,
-                        zorder=1,
-                    )
-    if radars:
-        ax.plot(
-            [r[1] for r in radars],
-            [r[0] for r in radars],
-            "^",
-            color="k",
-            ms=8,
-            label="radars",
-            zorder=4,
-        )
-        for j, (rn, re) in enumerate(radars):
-            ax.annotate(
-                f"R{j + 1}", (re, rn), textcoords="offset points", xytext=(4, -10), fontsize=7
-            )
+            panel.draw_headings(tr, k, c)
+    task.draw_over_tracks(panel, plan)
 
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east [m]")
@@ -316,6 +257,7 @@ def draw_tracks(ax: Axes, plan: Plan, flown: Mapping[str, Track] | None, interva
     ax.grid(True, lw=0.3)
     if not many:
         ax.legend(fontsize=7, loc="best")
+    return panel
 
 
 def _distinct_shapes(
@@ -431,21 +373,17 @@ def render_plan(
     plan: Plan, flown: Mapping[str, Track] | None = None, title: str | None = None
 ) -> Figure:
     """Build the plan figure (see the module docstring); ``flown`` maps vehicle id -> track."""
-    series = _series(plan)
+    task = _task_of(plan)
+    vehicles = [(v.id, v.envelope, v.track) for v in plan.vehicles]
+    extra = task.plot_series(plan)  # always shown, in black (radar deception's phantom)
+    series = vehicles + extra
     shown = series
     note = ""
     if len(series) > MAX_SERIES:
-        if series[-1][0] == "phantom":  # always show the phantom
-            shown = [*series[: MAX_SERIES - 1], series[-1]]
-        else:
-            shown = series[:MAX_SERIES]
+        shown = vehicles[: max(MAX_SERIES - len(extra), 0)] + extra
         note = f" (speed/turn panels: {len(shown)} of {len(series)})"
-    cor = plan.extras.get("corridor")
-    cor = cor if isinstance(cor, dict) and "reference" in cor else None
-    sph = plan.extras.get("spherical")
-    sph = sph if isinstance(sph, dict) and "errors" in sph else None
-    # a constraint corridor or a spherical formation: one more row
-    rows = max(len(shown), 1) + (1 if cor else 0) + (1 if sph else 0)
+    n_extra_rows = task.plot_rows(plan)  # e.g. a constraint corridor's or a spherical formation's
+    rows = max(len(shown), 1) + n_extra_rows
     fig = Figure(figsize=(15, max(6.0, 1.9 * rows)), layout="constrained")
     gs = fig.add_gridspec(rows, 3, width_ratios=(1.5, 1, 1))
     shapes = _offset_shapes(plan)
@@ -457,95 +395,31 @@ def render_plan(
         ax_sh = ax_tr.inset_axes((0.02, 0.02, 0.3, 0.25)) if shapes else None
     durations = [float(tr.t_s[-1] - tr.t_s[0]) for _, _, tr in series if len(tr)]
     interval = nice_interval(max(durations) if durations else 1.0)
-    draw_tracks(ax_tr, plan, flown, interval)
+    panel = draw_tracks(ax_tr, plan, flown, interval)
     if ax_sh is not None:
         _draw_shapes(ax_sh, shapes, [v.id for v in plan.vehicles])
     first_v = first_w = None
+    n_vehicles_shown = len(shown) - len(extra)
     for j, (label, env, tr) in enumerate(shown):
-        color = "k" if label == "phantom" else _COLORS[j % len(_COLORS)]
+        is_vehicle = j < n_vehicles_shown
+        color = TrackPanel.color(j) if is_vehicle else "k"
         ax_v = fig.add_subplot(gs[j, 1], sharex=first_v)
         ax_w = fig.add_subplot(gs[j, 2], sharex=first_w)
         first_v = first_v or ax_v
         first_w = first_w or ax_w
-        f = flown.get(label) if flown else None
+        f = flown.get(label) if flown and is_vehicle else None
         _draw_series(ax_v, ax_w, label, env, tr, f, color, last=j == len(shown) - 1)
         if j == 0:
             ax_v.set_title("airspeed, v_min/v_max (--), stall floor (:)", fontsize=8)
             ax_w.set_title("turn rate, +/- limit at the flown speed (--)", fontsize=8)
-    if cor:
-        ax_d = fig.add_subplot(gs[rows - 1, 1])
-        ax_s = fig.add_subplot(gs[rows - 1, 2])
-        _draw_corridor(ax_tr, ax_d, ax_s, plan, cor)
-    if sph:
-        ax_a = fig.add_subplot(gs[rows - 1, 1])
-        ax_f = fig.add_subplot(gs[rows - 1, 2])
-        _draw_spherical(ax_tr, ax_a, ax_f, plan, sph)
+    if n_extra_rows:
+        first_row = rows - n_extra_rows
+        extra_axes = [
+            (fig.add_subplot(gs[r, 1]), fig.add_subplot(gs[r, 2])) for r in range(first_row, rows)
+        ]
+        task.draw_plot_rows(panel, plan, extra_axes)
     fig.suptitle((title or f"plan {plan.mission}") + note, fontsize=11)
     return fig
-
-
-def _draw_corridor(ax_tr: Axes, ax_d: Axes, ax_s: Axes, plan: Plan, cor: dict[str, Any]) -> None:
-    """Constraint corridor (seed 002): the mission paths on the tracks panel; distance to path
-    and neighbour distances against their path-dependent bounds, over the path parameter s."""
-    ref = cor["reference"]
-    s = np.asarray(ref["s_m"], dtype=float)
-    for j, pts in enumerate(cor.get("paths", {}).values()):
-        n = [p["north_m"] for p in pts]
-        e = [p["east_m"] for p in pts]
-        ax_tr.plot(e, n, color=_COLORS[j % len(_COLORS)], lw=0.7, ls="--", alpha=0.7)
-    for j, (vid, d) in enumerate(ref.get("distance_to_path_m", {}).items()):
-        ax_d.plot(s, d, color=_COLORS[j % len(_COLORS)], lw=1.0, label=vid)
-    ax_d.plot(s, ref["corridor_m"], color="r", lw=0.9, ls="--", label="bound")
-    ax_d.set_title("distance to own path (--: path, bound)", fontsize=8)
-    ax_d.set_ylabel("d_e [m]", fontsize=8)
-    for j, sp in enumerate(ref.get("spacing", [])):
-        c = _COLORS[j % len(_COLORS)]
-        ax_s.plot(s, sp["distance_m"], color=c, lw=1.0, label="-".join(sp["between"]))
-        ax_s.plot(s, sp["min_m"], color=c, lw=0.7, ls="--")
-        ax_s.plot(s, sp["max_m"], color=c, lw=0.7, ls="--")
-    ax_s.set_title("neighbour distances and their bands (--)", fontsize=8)
-    ax_s.set_ylabel("d_ij [m]", fontsize=8)
-    for ax in (ax_d, ax_s):
-        ax.set_xlabel("path parameter s [m]", fontsize=8)
-        ax.grid(True, lw=0.3)
-        ax.tick_params(labelsize=7)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=6, ncol=2)
-
-
-def _draw_spherical(ax_tr: Axes, ax_a: Axes, ax_f: Axes, plan: Plan, sph: dict[str, Any]) -> None:
-    """Spherical formation (seed 001): the orbit circles on the tracks panel; altitude against
-    each orbit's (the sphere's circle); formation and leader phase errors (log scale)."""
-    c = sph["centre"]
-    ang = np.linspace(0.0, 2.0 * np.pi, 361)
-    for j, v in enumerate(plan.vehicles):
-        o = sph["orbits"].get(v.id)
-        if not o:
-            continue
-        col = _COLORS[j % len(_COLORS)]
-        r = o["radius_m"]
-        ax_tr.plot(c["east_m"] + r * np.sin(ang), c["north_m"] + r * np.cos(ang), color=col,
-                   lw=0.6, ls="--", alpha=0.6)  # fmt: skip
-        ax_a.plot(v.track.t_s, v.track.up_m, color=col, lw=1.0, label=v.id)
-        ax_a.axhline(o["up_m"], color=col, lw=0.6, ls="--")
-    ax_a.set_title("altitude and the sphere's circles (--)", fontsize=8)
-    ax_a.set_ylabel("up [m]", fontsize=8)
-    e = sph["errors"]
-    t = np.asarray(e["t_s"], dtype=float)
-    for key, col in (("formation_error_rad", "k"), ("leader_error_rad", "tab:blue")):
-        y = np.maximum(np.asarray(e[key], dtype=float), 1e-6)
-        ax_f.semilogy(t, np.degrees(y), color=col, lw=1.0, label=key.replace("_rad", ""))
-    ax_f.set_title(
-        f"phase errors, {sph.get('controller', '')}, delays <= "
-        f"{sph.get('delay', {}).get('max_s', 0):g} s",
-        fontsize=8,
-    )
-    ax_f.set_ylabel("[deg]", fontsize=8)
-    for ax in (ax_a, ax_f):
-        ax.set_xlabel("t [s]", fontsize=8)
-        ax.grid(True, lw=0.3)
-        ax.tick_params(labelsize=7)
-        ax.legend(fontsize=6)
 
 
 def plot_plan(

@@ -1,6 +1,7 @@
 """What every mission task module builds on: the strict pydantic base, shared blocks (points,
 slots, waypoints, the envelope block) and :class:`MissionTask`, the base of every ``mission:``
-block with the hooks a mission type may give (checks, planner task dict, flight controller).
+block with the hooks a mission type may give (checks, planner task dict, verifier rows, flight
+controller, what its plans add to the plan figure).
 
 Checks return :data:`Found`: ``(node path, message)`` pairs that :mod:`mission.schema` turns
 into located ``FILE:LINE: path.to.field: message`` lines.
@@ -18,6 +19,10 @@ from pydantic import BaseModel, ConfigDict, Field
 from planner.core.envelope import Envelope
 
 if TYPE_CHECKING:
+    import numpy as np
+    from matplotlib.axes import Axes
+
+    from mission.plots import TrackPanel
     from mission.verify.verdict import Worst
     from planner.core.plan import Plan, Track
     from planner.core.spec import MissionSpec
@@ -217,12 +222,28 @@ class MissionTask(StrictModel):
         varying_wind: its planner uses the time-varying wind and the altitude shear
             (:class:`planner.core.wind.WindField`); the others plan with the steady part only.
         plan_rows_rank: the order in which ``skyform verify`` asks the types' :meth:`plan_rows`
-            (lowest first; the first that recognises a plan decides).
+            (lowest first; the first that recognises a plan decides), and in which
+            :func:`mission.tasks.plan_task` looks for the type of a plan.
+        plan_extras: the plan-extras keys only this type's plans carry (docs/plan-format.md):
+            plans do not name their type, :func:`mission.tasks.plan_task` recognises it by
+            them. Keys several types write (``offsets``, ``shapes``, ``formation``, ``wind``,
+            ``traffic``, ``planning``) are nobody's own.
+        plot_snapshots: the plan figure's tracks panel joins the vehicles at every time mark
+            (the formation's snapshots); off for types without a formation to show.
+
+    The plan figure (:mod:`mission.plots`, the flight report's tracks panel too) asks the
+    drawing hooks of the plan's type: :meth:`plot_extent`, :meth:`draw_under_tracks`,
+    :meth:`draw_over_tracks`, :meth:`plot_series`, :meth:`plot_rows` and
+    :meth:`draw_plot_rows`. They get matplotlib ``Axes`` (and a
+    :class:`mission.plots.TrackPanel`) and use their methods: a task module never imports
+    matplotlib (the CLI imports every task module at start).
     """
 
     formation: ClassVar[bool] = False
     varying_wind: ClassVar[bool] = False
     plan_rows_rank: ClassVar[int] = 9
+    plan_extras: ClassVar[tuple[str, ...]] = ()
+    plot_snapshots: ClassVar[bool] = True
 
     dt_s: Annotated[float, Field(ge=DT_MIN_S, le=2.0)]
     duration_max_s: Annotated[float, Field(gt=0, le=86400)]
@@ -325,6 +346,71 @@ class MissionTask(StrictModel):
             plan: its plan.
         """
         return None
+
+    # --- the plan figure (mission.plots); every hook draws nothing by default ------------------
+
+    @classmethod
+    def plot_extent(cls, plan: Plan) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Points beyond the vehicles' tracks that the tracks panel must span, as
+        ``(north_m, east_m)`` array pairs, m (none by default).
+
+        Args:
+            plan: the plan.
+        """
+        return []
+
+    @classmethod
+    def draw_under_tracks(cls, panel: TrackPanel, plan: Plan) -> None:
+        """Draw on the tracks panel before the vehicles' tracks (listed before them in its
+        legend); nothing by default.
+
+        Args:
+            panel: the tracks panel (its ``ax``, marks and colours).
+            plan: the plan.
+        """
+
+    @classmethod
+    def draw_over_tracks(cls, panel: TrackPanel, plan: Plan) -> None:
+        """Draw on the tracks panel after the vehicles' tracks (listed after them in its
+        legend); nothing by default.
+
+        Args:
+            panel: the tracks panel (its ``ax``, marks and colours).
+            plan: the plan.
+        """
+
+    @classmethod
+    def plot_series(cls, plan: Plan) -> list[tuple[str, Envelope, Track]]:
+        """More ``(label, envelope, track)`` series for the airspeed and turn-rate panels,
+        after the vehicles', always shown and drawn in black (none by default).
+
+        Args:
+            plan: the plan.
+        """
+        return []
+
+    @classmethod
+    def plot_rows(cls, plan: Plan) -> int:
+        """How many rows of two panels the type adds at the bottom of the plan figure (none by
+        default); :meth:`draw_plot_rows` draws them.
+
+        Args:
+            plan: the plan.
+        """
+        return 0
+
+    @classmethod
+    def draw_plot_rows(
+        cls, panel: TrackPanel, plan: Plan, rows: Sequence[tuple[Axes, Axes]]
+    ) -> None:
+        """Draw the type's :meth:`plot_rows` rows (and anything it adds to the tracks panel
+        after its legend); nothing by default.
+
+        Args:
+            panel: the tracks panel.
+            plan: the plan.
+            rows: the two axes (middle and right column) of each added row, top first.
+        """
 
 
 class FormationTask(MissionTask):

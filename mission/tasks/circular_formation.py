@@ -6,13 +6,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Annotated, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
+import numpy as np
 from pydantic import Field
 
 from mission.tasks.base import Found, MissionTask, Point2, Positive, StrictModel
 from planner.core.envelope import Envelope
 from planner.core.frames import wrap_2pi
+
+if TYPE_CHECKING:
+    from mission.plots import TrackPanel
+    from planner.core.plan import Plan
 
 
 class CircularOrbit(StrictModel):
@@ -38,6 +43,8 @@ class CircularFormation(MissionTask):
     (seed 003)."""
 
     varying_wind: ClassVar[bool] = True
+    plan_extras: ClassVar[tuple[str, ...]] = ("circular",)
+    plot_snapshots: ClassVar[bool] = False  # the orbits themselves are drawn
 
     type: Literal["circular_formation"]
     min_separation_m: Positive
@@ -165,3 +172,38 @@ class CircularFormation(MissionTask):
                 None if given is None else {k: math.radians(x) for k, x in given.items()}
             )
         return d
+
+    @classmethod
+    def draw_under_tracks(cls, panel: TrackPanel, plan: Plan) -> None:
+        """The orbits (about the centre's final position) and the centre's path, when it moves.
+
+        Args:
+            panel: the tracks panel.
+            plan: the plan (its ``circular`` extras).
+        """
+        circ = plan.extras.get("circular")
+        if not isinstance(circ, dict):
+            return
+        try:
+            cn = np.asarray(circ["centre"]["north_m"], dtype=float)
+            ce = np.asarray(circ["centre"]["east_m"], dtype=float)
+            radii = [float(o["radius_m"]) for o in circ["orbits"]]
+        except (KeyError, TypeError, ValueError):
+            return  # not drawable; the tracks still are
+        if cn.size == 0:
+            return
+        ax = panel.ax
+        a = np.linspace(0.0, 2.0 * np.pi, 361)
+        for k, r in enumerate(radii):
+            ax.plot(
+                ce[-1] + r * np.sin(a),
+                cn[-1] + r * np.cos(a),
+                color="k",
+                lw=0.8,
+                ls=":",
+                zorder=1,
+                label="orbits" if k == 0 else None,
+            )
+        if np.ptp(cn) > 0 or np.ptp(ce) > 0:
+            ax.plot(ce, cn, color="k", lw=1.0, ls="--", zorder=1, label="centre")
+        ax.plot([ce[-1]], [cn[-1]], "k+", ms=8, zorder=3)

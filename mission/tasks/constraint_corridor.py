@@ -3,7 +3,8 @@ path-dependent bounds (planner: :mod:`planner.problems.constraint_corridor`)."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any, ClassVar, Literal
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,6 +14,11 @@ from mission.tasks.base import Found, MissionTask, Point2, Positive, StrictModel
 from mission.verify.mission_rows import residual_row
 from mission.verify.verdict import Worst
 from planner.core.plan import Plan, Track
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from mission.plots import TrackPanel
 
 FloatArray = NDArray[np.float64]
 
@@ -66,6 +72,7 @@ class ConstraintCorridor(MissionTask):
 
     formation: ClassVar[bool] = True
     plan_rows_rank: ClassVar[int] = 1
+    plan_extras: ClassVar[tuple[str, ...]] = ("corridor",)
 
     type: Literal["constraint_corridor"]
     cruise_mps: Positive
@@ -131,6 +138,56 @@ class ConstraintCorridor(MissionTask):
         if isinstance(plan.extras.get("corridor"), dict):
             return _corridor_rows(plan)
         return None
+
+    @classmethod
+    def plot_rows(cls, plan: Plan) -> int:
+        """One row (distance to path, neighbour distances) for a plan with the corridor's
+        reference.
+
+        Args:
+            plan: the plan.
+        """
+        cor = plan.extras.get("corridor")
+        return 1 if isinstance(cor, dict) and "reference" in cor else 0
+
+    @classmethod
+    def draw_plot_rows(
+        cls, panel: TrackPanel, plan: Plan, rows: Sequence[tuple[Axes, Axes]]
+    ) -> None:
+        """Seed 002's figures: the mission paths on the tracks panel; distance to path and
+        neighbour distances against their path-dependent bounds, over the path parameter s.
+
+        Args:
+            panel: the tracks panel.
+            plan: the plan (its ``corridor`` extras).
+            rows: the row's two axes.
+        """
+        cor = plan.extras["corridor"]
+        (ax_d, ax_s), *_ = rows
+        ref = cor["reference"]
+        s = np.asarray(ref["s_m"], dtype=float)
+        for j, pts in enumerate(cor.get("paths", {}).values()):
+            n = [p["north_m"] for p in pts]
+            e = [p["east_m"] for p in pts]
+            panel.ax.plot(e, n, color=panel.color(j), lw=0.7, ls="--", alpha=0.7)
+        for j, (vid, d) in enumerate(ref.get("distance_to_path_m", {}).items()):
+            ax_d.plot(s, d, color=panel.color(j), lw=1.0, label=vid)
+        ax_d.plot(s, ref["corridor_m"], color="r", lw=0.9, ls="--", label="bound")
+        ax_d.set_title("distance to own path (--: path, bound)", fontsize=8)
+        ax_d.set_ylabel("d_e [m]", fontsize=8)
+        for j, sp in enumerate(ref.get("spacing", [])):
+            c = panel.color(j)
+            ax_s.plot(s, sp["distance_m"], color=c, lw=1.0, label="-".join(sp["between"]))
+            ax_s.plot(s, sp["min_m"], color=c, lw=0.7, ls="--")
+            ax_s.plot(s, sp["max_m"], color=c, lw=0.7, ls="--")
+        ax_s.set_title("neighbour distances and their bands (--)", fontsize=8)
+        ax_s.set_ylabel("d_ij [m]", fontsize=8)
+        for ax in (ax_d, ax_s):
+            ax.set_xlabel("path parameter s [m]", fontsize=8)
+            ax.grid(True, lw=0.3)
+            ax.tick_params(labelsize=7)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=6, ncol=2)
 
 
 def _polyline_distance(n: FloatArray, e: FloatArray, pts: FloatArray) -> FloatArray:

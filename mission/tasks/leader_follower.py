@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import Field
 
@@ -41,6 +41,8 @@ class LinkLoss(StrictModel):
 class LeaderFollower(FormationTask):
     """Leader-follower formation (seed 004): SB/SS followers on a control graph assigned
     from the visibility and communication graphs, reassigned when a vehicle is lost."""
+
+    plan_extras: ClassVar[tuple[str, ...]] = ("leader_follower",)
 
     type: Literal["leader_follower"]
     offsets: dict[str, Slot]

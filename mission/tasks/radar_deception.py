@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -25,6 +25,9 @@ from mission.verify.tracks import line_of_sight
 from mission.verify.verdict import Worst
 from planner.core.envelope import Envelope
 from planner.core.plan import Plan, Track
+
+if TYPE_CHECKING:
+    from mission.plots import TrackPanel
 
 #: Line-of-sight tolerance of ``skyform verify``: angle between radar->vehicle and
 #: radar->phantom (0.3 mm at 30 km), rad.
@@ -54,6 +57,14 @@ class RadarDeception(MissionTask):
     """Steer a phantom seen by one radar per vehicle to a goal."""
 
     plan_rows_rank: ClassVar[int] = 0
+    plan_extras: ClassVar[tuple[str, ...]] = (
+        "phantom",
+        "radars",
+        "goal",
+        "los_residual_rad",
+        "range_ratio",
+    )
+    plot_snapshots: ClassVar[bool] = False  # no formation: each vehicle flies its own line
 
     type: Literal["radar_deception"]
     phantom: Phantom
@@ -115,6 +126,115 @@ class RadarDeception(MissionTask):
         if phantom is not None or "radars" in plan.extras:
             return _radar_rows(plan, phantom)
         return None
+
+    @classmethod
+    def plot_extent(cls, plan: Plan) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The phantom's track and the radars: the tracks panel spans them.
+
+        Args:
+            plan: the plan.
+        """
+        out = []
+        ph = _phantom_track(plan)
+        if ph is not None:
+            out.append((ph.north_m, ph.east_m))
+        radars = _radars(plan)
+        if radars:
+            out.append((np.array([r[0] for r in radars]), np.array([r[1] for r in radars])))
+        return out
+
+    @classmethod
+    def draw_over_tracks(cls, panel: TrackPanel, plan: Plan) -> None:
+        """The phantom's track with marks and heading arrows, the lines of sight radar ->
+        phantom at the marks (each passes through its vehicle) and the radars.
+
+        Args:
+            panel: the tracks panel.
+            plan: the plan (its ``phantom`` and ``radars`` extras).
+        """
+        ax = panel.ax
+        ph = _phantom_track(plan)
+        radars = _radars(plan)
+        if ph is not None:
+            s = panel.stride(len(ph))
+            ax.plot(
+                ph.east_m[::s],
+                ph.north_m[::s],
+                color="k",
+                lw=1.6,
+                ls="--",
+                label="phantom",
+                zorder=2,
+            )
+            k = panel.marks(ph.t_s)
+            ax.plot(ph.east_m[k], ph.north_m[k], "D", color="k", ms=4, zorder=3)
+            panel.draw_headings(ph, k, "k")
+            for j, (rn, re) in enumerate(radars):
+                c = panel.color(j)
+                for kk in k:
+                    if kk < len(ph):
+                        ax.plot(
+                            [re, ph.east_m[kk]],
+                            [rn, ph.north_m[kk]],
+                            color=c,
+                            lw=0.5,
+                            alpha=0.5,
+                            zorder=1,
+                        )
+        if radars:
+            ax.plot(
+                [r[1] for r in radars],
+                [r[0] for r in radars],
+                "^",
+                color="k",
+                ms=8,
+                label="radars",
+                zorder=4,
+            )
+            for j, (rn, re) in enumerate(radars):
+                ax.annotate(
+                    f"R{j + 1}", (re, rn), textcoords="offset points", xytext=(4, -10), fontsize=7
+                )
+
+    @classmethod
+    def plot_series(cls, plan: Plan) -> list[tuple[str, Envelope, Track]]:
+        """The phantom's airspeed and turn rate against its own envelope (when it has one).
+
+        Args:
+            plan: the plan.
+        """
+        ph = plan.extras.get("phantom")
+        if isinstance(ph, dict) and "t_s" in ph:
+            try:
+                track = Track.from_dict(ph)
+                env = Envelope.from_dict(ph["envelope"]) if "envelope" in ph else None
+            except (KeyError, TypeError, ValueError):
+                return []
+            if env is not None:
+                return [("phantom", env, track)]
+        return []
+
+
+def _phantom_track(plan: Plan) -> Track | None:
+    """The plan's phantom track, None when it has none (or not a drawable one)."""
+    ph = plan.extras.get("phantom")
+    if isinstance(ph, dict):
+        try:
+            return Track.from_dict(ph)
+        except (KeyError, TypeError, ValueError):
+            return None
+    return None
+
+
+def _radars(plan: Plan) -> list[tuple[float, float]]:
+    """(north_m, east_m) of every radar of the plan that has both."""
+    out = []
+    for r in plan.extras.get("radars") or []:
+        try:
+            out.append((float(r["north_m"]), float(r["east_m"])))
+        except (KeyError, TypeError, ValueError):
+            continue
+    return out
 
 
 def _radar_rows(plan: Plan, phantom: Track | None) -> dict[str, list[Worst]]:

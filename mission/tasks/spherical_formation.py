@@ -4,11 +4,19 @@ formation with a virtual leader (planner: :mod:`planner.problems.spherical_forma
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, ClassVar, Literal
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
+import numpy as np
 from pydantic import Field
 
 from mission.tasks.base import Finite, Found, MissionTask, Positive, StrictModel
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from mission.plots import TrackPanel
+    from planner.core.plan import Plan
 
 
 class Sphere(StrictModel):
@@ -68,6 +76,7 @@ class SphericalFormation(MissionTask):
     """Vehicles on circles of a sphere in a phase formation with a virtual leader (seed 001)."""
 
     varying_wind: ClassVar[bool] = True
+    plan_extras: ClassVar[tuple[str, ...]] = ("spherical",)
 
     type: Literal["spherical_formation"]
     sphere: Sphere
@@ -148,3 +157,64 @@ class SphericalFormation(MissionTask):
         }
         d["gains"] = {k: v for k, v in d["gains"].items() if v is not None}
         return d
+
+    @classmethod
+    def plot_rows(cls, plan: Plan) -> int:
+        """One row (altitudes, phase errors) for a plan with the formation's errors.
+
+        Args:
+            plan: the plan.
+        """
+        sph = plan.extras.get("spherical")
+        return 1 if isinstance(sph, dict) and "errors" in sph else 0
+
+    @classmethod
+    def draw_plot_rows(
+        cls, panel: TrackPanel, plan: Plan, rows: Sequence[tuple[Axes, Axes]]
+    ) -> None:
+        """Seed 001's figures: the orbit circles on the tracks panel; altitude against each
+        orbit's (the sphere's circle); formation and leader phase errors (log scale).
+
+        Args:
+            panel: the tracks panel.
+            plan: the plan (its ``spherical`` extras).
+            rows: the row's two axes.
+        """
+        sph = plan.extras["spherical"]
+        (ax_a, ax_f), *_ = rows
+        c = sph["centre"]
+        ang = np.linspace(0.0, 2.0 * np.pi, 361)
+        for j, v in enumerate(plan.vehicles):
+            o = sph["orbits"].get(v.id)
+            if not o:
+                continue
+            col = panel.color(j)
+            r = o["radius_m"]
+            panel.ax.plot(
+                c["east_m"] + r * np.sin(ang),
+                c["north_m"] + r * np.cos(ang),
+                color=col,
+                lw=0.6,
+                ls="--",
+                alpha=0.6,
+            )
+            ax_a.plot(v.track.t_s, v.track.up_m, color=col, lw=1.0, label=v.id)
+            ax_a.axhline(o["up_m"], color=col, lw=0.6, ls="--")
+        ax_a.set_title("altitude and the sphere's circles (--)", fontsize=8)
+        ax_a.set_ylabel("up [m]", fontsize=8)
+        e = sph["errors"]
+        t = np.asarray(e["t_s"], dtype=float)
+        for key, col in (("formation_error_rad", "k"), ("leader_error_rad", "tab:blue")):
+            y = np.maximum(np.asarray(e[key], dtype=float), 1e-6)
+            ax_f.semilogy(t, np.degrees(y), color=col, lw=1.0, label=key.replace("_rad", ""))
+        ax_f.set_title(
+            f"phase errors, {sph.get('controller', '')}, delays <= "
+            f"{sph.get('delay', {}).get('max_s', 0):g} s",
+            fontsize=8,
+        )
+        ax_f.set_ylabel("[deg]", fontsize=8)
+        for ax in (ax_a, ax_f):
+            ax.set_xlabel("t [s]", fontsize=8)
+            ax.grid(True, lw=0.3)
+            ax.tick_params(labelsize=7)
+            ax.legend(fontsize=6)
