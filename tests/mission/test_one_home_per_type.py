@@ -20,7 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from mission.tasks import TASKS
+from mission.tasks import TASKS, plan_task
+from planner.core.plan import Plan
 from planner.engine.registry import BUILDERS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -160,6 +161,18 @@ def test_the_declared_extras_are_the_types_own() -> None:
             assert key in written, f"{name} declares {key!r}, its planner never writes it"
             assert key not in owner, f"{key!r} declared by {owner.get(key)} and {name}"
             owner[key] = name
+
+
+def test_a_plans_type_is_recognised_by_its_own_extras() -> None:
+    """mission.tasks.plan_task (whose drawing hooks the plan figure asks): each declared key
+    names its type; the keys several types write name none."""
+    origin = {"lat_deg": 0.0, "lon_deg": 0.0, "alt_m": 0.0}
+    for name, task in TASKS.items():
+        for key in task.plan_extras:
+            assert plan_task(Plan("m", origin, 0.1, [], {key: {}})) is task, (name, key)
+    for key in ("offsets", "shapes", "formation", "wind", "traffic", "planning"):
+        assert plan_task(Plan("m", origin, 0.1, [], {key: {}})) is None, key
+    assert plan_task(Plan("m", origin, 0.1, [])) is None
 
 
 def test_the_scan_sees_a_mention(tmp_path: Path) -> None:
