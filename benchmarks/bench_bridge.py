@@ -148,6 +148,10 @@ def run_case(n: int, rate_hz: float, seconds: float, freeze_gc: bool = True) -> 
     )
     b = Bridge(specs, ORIGIN, cfg).start()
     sent: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+    # bound before the taps go in: the hub thread already sends heartbeats through them (a tap
+    # reaching for an unbound name killed the hub, and the run never started: no HEARTBEAT)
+    tap_time = [0]
+    in_batch = [False]
     for i in range(n):  # note the sequence number of every attitude frame the planner sends
         link = b.link(f"v{i}")
 
@@ -161,8 +165,6 @@ def run_case(n: int, rate_hz: float, seconds: float, freeze_gc: bool = True) -> 
                     sent[self.idx].append((frame[4], tap_time[0]))
 
         link.recorder = Tap(i)
-    tap_time = [0]
-    in_batch = [False]
     send_batch = b._send_batch
 
     def tagged(batch):  # frames sent inside a planner batch (not hub keep-alives)
