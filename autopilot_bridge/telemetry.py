@@ -283,7 +283,7 @@ class TelemetryTracker:
         if g is None:
             return None
         lat, lon, alt = g.lat * 1e-7, g.lon * 1e-7, g.alt * 1e-3
-        n, e, u = self.frame.to_local(lat, lon, alt)
+        n, e, u = self.frame.fast.to_local(lat, lon, alt)
         vn, ve, vd = g.vx * 0.01, g.vy * 0.01, g.vz * 0.01
         gs = math.hypot(vn, ve)
         course = float(wrap_2pi(math.atan2(ve, vn))) if gs > 0.1 else math.nan

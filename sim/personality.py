@@ -332,8 +332,6 @@ class Personality:
         self.invalid = 0
         self.nav_report = NavReport()
         self.last_state: FlownState | None = None
-        self._geo_key: tuple[float, float] | None = None
-        self._geo_val = (home[0], home[1])
 
     # --- parameters ------------------------------------------------------------------------
     def param_type(self, name: str) -> int:
@@ -491,16 +489,12 @@ class Personality:
 
     # --- shared helpers ----------------------------------------------------------------------
     def _local(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        n, e, _ = self.vehicle.origin.to_local(lat_deg, lon_deg, self.vehicle.origin.alt_m)
+        n, e, _ = self.vehicle.origin.fast.to_local(lat_deg, lon_deg, self.vehicle.origin.alt_m)
         return n, e
 
     def _geodetic(self, north_m: float, east_m: float, alt_m: float) -> tuple[float, float]:
-        # pymap3d's inverse costs ~0.3 ms; targets rarely move, so remember the last one
-        key = (north_m, east_m)
-        if key != self._geo_key:
-            lat, lon, _ = self.vehicle.origin.to_geodetic(north_m, east_m, 0.0)
-            self._geo_key, self._geo_val = key, (lat, lon)
-        return self._geo_val
+        lat, lon, _ = self.vehicle.origin.fast.to_geodetic(north_m, east_m, 0.0)
+        return lat, lon
 
     def _cmd_alt_amsl(self, z: float, frame: int) -> float | None:
         """Altitude AMSL of a command's z in ``frame`` (None: frame not supported).

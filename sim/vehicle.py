@@ -145,39 +145,6 @@ MODEL_GAINS: dict[str, Gains] = {
 }
 
 
-class _FastLocal:
-    """Geodetic -> local north/east/up about a LocalFrame origin (WGS-84, exact).
-
-    The same ECEF -> ENU rotation as :meth:`planner.core.frames.LocalFrame.to_local` (pymap3d), in
-    scalar ``math`` (about 10x faster): ``state()`` runs at telemetry rate for every vehicle.
-    """
-
-    _A = 6378137.0
-    _E2 = 6.69437999014e-3
-
-    def __init__(self, origin: LocalFrame) -> None:
-        lat0, lon0 = math.radians(origin.lat_deg), math.radians(origin.lon_deg)
-        self._x0, self._y0, self._z0 = self._ecef(lat0, lon0, origin.alt_m)
-        self._sf, self._cf = math.sin(lat0), math.cos(lat0)
-        self._sl, self._cl = math.sin(lon0), math.cos(lon0)
-
-    @classmethod
-    def _ecef(cls, lat: float, lon: float, h: float) -> tuple[float, float, float]:
-        s, c = math.sin(lat), math.cos(lat)
-        n = cls._A / math.sqrt(1.0 - cls._E2 * s * s)
-        return (n + h) * c * math.cos(lon), (n + h) * c * math.sin(lon), (n * (1 - cls._E2) + h) * s
-
-    def to_local(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
-        """(lat_deg, lon_deg, alt_m) -> (north_m, east_m, up_m)."""
-        x, y, z = self._ecef(math.radians(lat_deg), math.radians(lon_deg), alt_m)
-        dx, dy, dz = x - self._x0, y - self._y0, z - self._z0
-        t = self._cl * dx + self._sl * dy
-        east = -self._sl * dx + self._cl * dy
-        north = -self._sf * t + self._cf * dz
-        up = self._cf * t + self._sf * dz
-        return north, east, up
-
-
 class TrimError(RuntimeError):
     """JSBSim could not trim the model at the requested state."""
 
@@ -226,7 +193,7 @@ class JsbsimVehicle:
 
         self.model = model
         self.origin = origin
-        self._local = _FastLocal(origin)
+        self._local = origin.fast  # state() runs at telemetry rate for every vehicle
         self.dt_s = float(dt_s)
         self.control_every = max(1, int(control_every))
         self.gains = gains or MODEL_GAINS.get(model, Gains())

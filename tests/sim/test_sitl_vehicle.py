@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import random
 
 import numpy as np
 import pytest
@@ -11,18 +10,9 @@ import pytest
 from planner.core.frames import LocalFrame
 from planner.core.spec import InitialState, WindSpec
 from sim.fleet import model_root
-from sim.vehicle import JsbsimVehicle, TrimError, _FastLocal
+from sim.vehicle import JsbsimVehicle, TrimError
 
 ORG = LocalFrame(47.0, 8.0, 500.0)
-
-
-def test_fast_local_matches_pymap3d():
-    o = LocalFrame(46.9, 7.5, 510.0)
-    f = _FastLocal(o)
-    rng = random.Random(1)
-    for _ in range(200):
-        la, lo, h = 46.9 + rng.uniform(-0.2, 0.2), 7.5 + rng.uniform(-0.3, 0.3), rng.uniform(0, 5e3)
-        assert np.allclose(f.to_local(la, lo, h), o.to_local(la, lo, h), atol=1e-6)
 
 
 def test_trimmed_at_initial_state_in_wind():
