@@ -80,6 +80,13 @@ LOITER_ROLL_IN_S = 1.5
 #: ArduPlane (plane model, 18 m/s) joined its circle 13-30 m off and its L1 capture turned
 #: inside r_min in 1 of 5 cut-link flights (-21 m); 0.5 s keeps the error under ~10 m.
 FALLBACK_PERIOD_S = 0.5
+#: vehicle seconds between the keep-alive's checks of the coalesced speed/altitude targets (the
+#: planner's own batches flush them at once); every hub tick for every vehicle cost a 100-vehicle
+#: bridge a third of a core and delayed planner batches behind it (issue 12, item 5)
+TARGETS_CHECK_S = 0.05
+#: golden-ratio phase step: spreads the vehicles' fallback refreshes over the period (engaged
+#: together, 100 vehicles refreshed in the same tick: a 20-120 ms stall of the hub)
+_PHASE_STEP = 0.6180339887498949
 #: the smallest failsafe / fallback loiter radius over the smallest admissible one.  ArduPlane
 #: flies those loiters with its own L1 loop, which banks past the circle's steady bank while it
 #: takes over.  Against the real ArduPlane (plane model, 18 m/s) the worst turn-radius margin of
@@ -151,6 +158,7 @@ class ArduPlaneGuided(AutopilotProfile):
         self._next_stream = 0.0
         self.roll_sent = 0
         self._next_fallback = 0.0
+        self._next_targets = 0.0
         self._loiter_radius = 0.0  # radius of the failsafe loiter sent (retries resend it)
         #: DO_REPOSITIONs sent to keep ArduPlane's fallback loiter point next to the aircraft
         self.fallback_sent = 0
@@ -189,8 +197,12 @@ class ArduPlaneGuided(AutopilotProfile):
             raise PrepareError(f"vehicle {ctx.id!r}: {e}") from None
         self._await_position(deadline, to)
         self._speed.sent = self._alt.sent = None
+        now = time.monotonic()
+        # first refresh within one period, at a phase of its own (:data:`_PHASE_STEP`)
+        phase = (ctx.sysid * _PHASE_STEP) % 1.0
+        self._next_fallback = now + phase * FALLBACK_PERIOD_S / ctx.config.time_scale
         self.active = True
-        self._hold(time.monotonic())
+        self._hold(now)
 
     def _on_guided_entry(self) -> None:
         """Right after GUIDED is acknowledged: level the wings at once.  Entering GUIDED starts
@@ -293,6 +305,14 @@ class ArduPlaneGuided(AutopilotProfile):
             self._alt.future, self._alt.sent, self._alt.sent_s = f, (z,), now
 
     def keepalive(self, now: float) -> None:
+        # called every hub tick for every vehicle: nothing due is the common case, and is
+        # decided without the lock (each deadline only moves later once set)
+        if (
+            now < self._next_stream
+            and now < self._next_targets
+            and (not self.fallback_loiter or now < self._next_fallback)
+        ):
+            return
         if not self.active or self.last_setpoint is None:
             return
         with self.lock:
@@ -300,7 +320,9 @@ class ArduPlaneGuided(AutopilotProfile):
                 return
             if now >= self._next_stream:
                 self._keep_lateral(self.last_setpoint, now)
-            self._flush_targets(now)
+            if now >= self._next_targets:
+                self._next_targets = now + TARGETS_CHECK_S / self.ctx.config.time_scale
+                self._flush_targets(now)
             if self.fallback_loiter and now >= self._next_fallback:
                 self._send_fallback(self.last_setpoint, now)
 
@@ -349,7 +371,7 @@ class ArduPlaneGuided(AutopilotProfile):
             self._ahead_s(st, hold_s),
             self._loiter_ccw,
         )
-        lat, lon, _ = self.ctx.frame.to_geodetic(cn, ce, st.up_m)
+        lat, lon, _ = self.ctx.frame.fast.to_geodetic(cn, ce, st.up_m)
         return lat, lon
 
     def _alt_target_amsl(self, st: Any) -> float:

@@ -6,10 +6,16 @@ import math
 import threading
 import time
 
+import numpy as np
 import pytest
 from _bridge_sitl import fly_for, flying, heading_rate, mission, wait_sim
 
-from autopilot_bridge.ardupilot import LOITER_FACTOR_FLOOR, LOITER_ROLL_IN_S, ArduPlaneGuided
+from autopilot_bridge.ardupilot import (
+    FALLBACK_PERIOD_S,
+    LOITER_FACTOR_FLOOR,
+    LOITER_ROLL_IN_S,
+    ArduPlaneGuided,
+)
 from autopilot_bridge.bridge import Bridge, BridgeConfig
 from autopilot_bridge.failsafe import Failsafe, FailsafeConfig, VehicleStatus
 from autopilot_bridge.profile import ProfileConfig, Setpoint
@@ -274,6 +280,43 @@ def test_a_downlink_cut_keeps_the_fallback_point_moving_with_the_aircraft():
         while rf.fleet.time_s < t0 + 1.3:
             time.sleep(0.02)
         last = p._guided_center
-        # flying north at 40 m/s: the point moved on with it, ~1 s worth (not held back)
+        # flying north at 40 m/s: the point moved on with it (held back, it would not move):
+        # one or two refreshes in the 1 s window, 20 or 40 m, by where the vehicle's own phase
+        # puts them (a single refresh measures 19.996 m: the bound is one refresh, less 25 %)
         moved = math.hypot(last[0] - first[0], last[1] - first[1])
-        assert 20.0 < moved < 80.0, moved
+        assert 0.75 * 40.0 * FALLBACK_PERIOD_S < moved < 80.0, moved
+
+
+@pytest.mark.sitl
+def test_fallback_refreshes_of_vehicles_engaged_together_are_spread_over_the_period():
+    """Engaged in one go, every vehicle used to refresh its fallback point in the same hub tick
+    (100 vehicles: a 20-120 ms stall that held back the planner's batches); each now keeps a
+    phase of its own, so the first refreshes of 4 vehicles are tens of ms apart."""
+    spec = mission(4)
+    with flying(spec, prepare=False) as (rf, b):
+        sent: dict[str, list[float]] = {v.id: [] for v in spec.vehicles}
+
+        class Tap:
+            def __init__(self, vid: str) -> None:
+                self.vid = vid
+
+            def record(self, frame: bytes, t_unix_s: float | None = None) -> None:
+                # an outgoing COMMAND_INT (75) DO_REPOSITION (192: its command field at 28)
+                if t_unix_s is None and frame[7] == 75 and frame[8] == 0:
+                    if int.from_bytes(frame[10 + 28 : 10 + 30], "little") == 192:
+                        sent[self.vid].append(rf.fleet.time_s)
+
+        for v in spec.vehicles:
+            b.link(v.id).recorder = Tap(v.id)
+        b.prepare(timeout_s=30)
+        t_engaged = rf.fleet.time_s
+
+        def sp(_t: float) -> dict[str, Setpoint]:
+            return {v.id: Setpoint(40.0, 0.0, 300.0) for v in spec.vehicles}
+
+        fly_for(b, 1.5, sp)
+        firsts = sorted(s[0] for s in sent.values() if s)
+        assert len(firsts) == 4, sent
+        assert firsts[0] - t_engaged < FALLBACK_PERIOD_S + 0.1  # each within one period
+        gaps = np.diff(firsts)
+        assert gaps.min() > 0.035, firsts  # golden-ratio phases: >= 73 ms apart for sysids 1-4
