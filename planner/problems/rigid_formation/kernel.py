@@ -188,6 +188,8 @@ class Kernel:
             g = self.gamma[st.phase] if st.phase < len(self.gamma) else 1.0
             gdt = g * dt
             n_s = math.ceil(float(np.max(sd1)) / gdt) + 1
+            if float(np.min(sd1)) < 0.0:  # the backup needs a step to bring s' back to 0
+                n_s = max(n_s, 2)
         else:
             n_s = 0
         n_b = min(max(n_u, n_s), MAX_BACKUP_SAMPLES)
@@ -214,7 +216,10 @@ class Kernel:
             sd[:, 0] = st.sd
             sdb = sd[:, 1:]
             np.subtract(sd1[:, None], gdt * jj, out=sdb)
-            np.maximum(sdb, 0.0, out=sdb)
+            # s' of the backup: sd1 at sample k + 1 as the candidate leaves it (negative only by
+            # rounding: the candidates keep s' >= 0), then ramped down by gamma dt to 0 (from a
+            # negative sd1 the backup's C = -sd1 / dt brings it to 0 in one step)
+            np.maximum(sdb[:, 1:], 0.0, out=sdb[:, 1:])
             cc = np.empty((k, n_b + 1))
             cc[:, 0] = cacc
             cc[:, 1:] = np.minimum(sdb, gdt) * (-1.0 / dt)

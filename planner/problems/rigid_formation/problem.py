@@ -14,9 +14,10 @@ about ``a V delta / V_i^2`` between steps (``delta`` keeps this well inside its 
 Backup law (candidate 0, a state feedback): ``A = 0``; ``q`` by
 :func:`~planner.problems.rigid_formation.kernel.turn_law`, which stops the turn (``m = q = 0``)
 as fast as the jerk limit allows, exactly, in integer arithmetic; for a shape change
-``C = -min(s', gamma dt) / dt`` (the change freezes).  Once ``U = 0`` and ``s' = 0`` every member
-flies straight at the structure speed ``V``; if ``V`` is inside every member's band this is
-admissible forever.
+``C = -min(s', gamma dt) / dt`` (the change freezes; every candidate's ``C`` keeps ``s' >= 0``
+whatever the team goal asks, so a change never runs backwards).  Once ``U = 0`` and ``s' = 0``
+every member flies straight at the structure speed ``V``; if ``V`` is inside every member's band
+this is admissible forever.
 
 An agent accepts a candidate only if its member's sample under it is admissible (speed band with
 stall at the load factor, bank, radius, the rate limits against its previous sample, and the
@@ -290,13 +291,20 @@ class FormationProblem(Problem[VSState]):
         return a_nom, b_nom, c_nom
 
     def candidates(self, shared: VSState) -> FloatArray:
-        """Row 0: the backup law; then a grid between nominal, previous control and backup."""
+        """Row 0: the backup law; then a grid between nominal, previous control and backup.
+
+        A shape change never runs backwards: every ``C`` offered keeps ``s' >= 0`` one step
+        on, whatever the team goal (:meth:`goal_rates`, which subclasses override) asks for:
+        the monotone blend of the separation argument and the backup's ramp of ``s'`` down to 0
+        assume it.
+        """
         bk = self.kernel.backup(shared)
         a_n, _, c_n = self.nominal(shared)
         a_set = (a_n, 0.0)
         qs = [q for q in (shared.q - 1, shared.q, shared.q + 1) if abs(q) <= self.q_max]
         b_set = tuple(q * self.delta for q in qs)
         if self.setup.reconfigurable:
+            c_n = max(c_n, -shared.sd / self.dt_s)  # s' never negative (as goal_rates keeps it)
             c_set = (c_n, bk[2])
             rows = [tuple(bk)] + [(a, b, c) for c in c_set for b in b_set for a in a_set]
         else:
