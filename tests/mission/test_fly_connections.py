@@ -124,12 +124,13 @@ def _closed_tcp_port() -> int:
 @pytest.mark.parametrize(
     "link",
     [
-        f"tcp:127.0.0.1:{_closed_tcp_port()}",
+        "tcp:127.0.0.1:CLOSED",  # a port closed just before the run (a stable test id)
         "udpout:no-such-host.invalid:14550",
         "/dev/ttyNOSUCHDEVICE,57600",
     ],
 )
 def test_fly_refuses_a_link_it_cannot_open(tmp_path, link):
+    link = link.replace("CLOSED", str(_closed_tcp_port()))
     m = _one_vehicle_mission(tmp_path / "m.yaml", link)
     r = _cli("fly", str(m), "--timeout", "2")
     assert r.returncode == 2, r.stdout + r.stderr
