@@ -31,8 +31,8 @@ class AssemblyIn(StrictModel):
     ``point`` is the formation's reference point at the entry (default: the centroid of the
     initial positions); ``heading_deg`` its heading there (default: towards the first
     waypoint); ``up_m`` its altitude (default: the mean initial altitude); ``separation_m`` the
-    smallest distance between any two vehicles during the assembly (default: the slots' smallest
-    spacing, which is also its largest allowed value).
+    smallest distance between any two vehicles during the assembly (default: half the slots'
+    smallest spacing; at most the spacing).
     """
 
     mode: Literal["asap"] | None = None

@@ -123,6 +123,8 @@ SEPARATION_TOL_M = 1e-6
 ASAP_TRIES = 120
 #: Most options handed to the Newton iteration per entry time.
 NEWTON_TRIES = 12
+#: Alternative paths tried per vehicle of a pair that comes too close, before a later T.
+ALTERNATIVES = 3
 #: Newton tolerance on the run-in start, m.
 NEWTON_TOL_M = 1e-7
 
@@ -156,6 +158,8 @@ class Assembly:
         t_end_s: the common entry time T, s (the tracks' last sample).
         tracks: per vehicle, samples ``t = 0, dt, ..., T``.
         lower_bound_s: the team's lower bound on T (:func:`lower_bound_s`), s.
+        lower_bound_vmax_s: the team's time on the shortest paths flyable at v_max
+            (:func:`lower_bound_vmax_s`), s.
         run_in_s: length of the common straight run-in, s.
         layers_up_m: each vehicle's altitude layer during the join, m.
         loiters: loiter circles each vehicle flies.
@@ -177,6 +181,7 @@ class Assembly:
     min_separation_m: float
     closest_pair: tuple[int, int] = (-1, -1)
     words: list[str] = field(default_factory=list)
+    lower_bound_vmax_s: float = math.nan
 
 
 # --- Dubins paths (the lower bound and the first guess) ---------------------------------------
@@ -274,6 +279,25 @@ def dubins(
             sg[2] * tpq[2],
         )
     return out
+
+
+def lower_bound_vmax_s(env: Envelope, start: JoinState, entry: JoinState) -> float:
+    """The shortest path flyable at ``v_max`` (the Dubins path at the radius ``v_max`` allows,
+    ``v_max / turn_rate_max(v_max)``) flown at ``v_max``, s: issue 14's yardstick (not a strict
+    bound: a slower vehicle turns tighter).
+
+    Args:
+        env: the vehicle's envelope.
+        start: initial state; entry: state to reach (its speed is not used).
+    """
+    w = float(env.turn_rate_max(env.v_max_mps))
+    rho = max(env.r_min_m, env.v_max_mps / w) if w > 0 else env.r_min_m
+    words = dubins(
+        (start.north_m, start.east_m, start.heading_rad),
+        (entry.north_m, entry.east_m, entry.heading_rad),
+        rho,
+    )
+    return min(x[0] for x in words.values()) / env.v_max_mps
 
 
 def lower_bound_s(env: Envelope, start: JoinState, entry: JoinState) -> float:
@@ -530,9 +554,11 @@ class _Search:
         return self._cache[key]
 
     def solve(
-        self, n_join: int
+        self, n_join: int, alternative: int = 0
     ) -> tuple[FloatArray, FloatArray, dict[str, float | int | str]] | None:
-        """Speed and turn-rate samples (n_join + 1) to the goal, or None."""
+        """Speed and turn-rate samples (n_join + 1) to the goal, or None; ``alternative`` k > 0
+        starts the tries k / (ALTERNATIVES + 1) of the way down the feasible options (another
+        path to the same goal at the same time, for the separation)."""
         opts, c = self._table(n_join)
         if not opts:
             return None
@@ -553,7 +579,11 @@ class _Search:
                 & (v_s <= self.hi)
                 & (np.abs(v_s - c["vj"]) / m <= 0.95 * self.acc)
             )
-        for k in np.flatnonzero(ok)[:NEWTON_TRIES]:
+        feasible = np.flatnonzero(ok)
+        if alternative:
+            first = alternative * feasible.size // (ALTERNATIVES + 1)
+            feasible = feasible[first:]
+        for k in feasible[:NEWTON_TRIES]:
             o = opts[int(k)]
             sign1 = 1.0 if o.word[0] == "L" else -1.0
             lay = _Layout(
@@ -848,6 +878,22 @@ def plan_assembly(
             last_fail = "no altitude profile inside every member's vertical limits"
             continue
         dmin, pair = segment_min_distance(tracks)
+        alt = 0
+        while dmin < separation_m - SEPARATION_TOL_M and alt < 2 * ALTERNATIVES:
+            # another path for one of the two (alternately), same T
+            alt += 1
+            i = pair[alt % 2]
+            got = searches[i].solve(n_join, 1 + (alt - 1) // 2)
+            if got is None:
+                continue
+            trial = list(sols)
+            trial[i] = got
+            t2 = _tracks(envelopes, starts, trial, layers, up_f, n_join, n_run, vf, dt_s, wind)
+            if t2 is None:
+                continue
+            d2, p2 = segment_min_distance(t2)
+            if d2 > dmin:
+                sols, tracks, dmin, pair = trial, t2, d2, p2
         if dmin < separation_m - SEPARATION_TOL_M:
             last_fail = (
                 f"vehicles {pair[0]} and {pair[1]} come within {dmin:.1f} m "
@@ -866,6 +912,10 @@ def plan_assembly(
             min_separation_m=dmin,
             closest_pair=pair,
             words=[str(s[2]["word"]) for s in sols],
+            lower_bound_vmax_s=max(
+                lower_bound_vmax_s(env, s, e)
+                for env, s, e in zip(envelopes, starts, entries, strict=True)
+            ),
         )
     if at_s is not None:
         raise AssemblyError(

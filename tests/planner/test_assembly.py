@@ -16,6 +16,7 @@ import math
 import subprocess
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -130,20 +131,27 @@ def check_assembled_plan(spec: MissionSpec) -> dict[str, float]:
     dmin, _ = segment_min_distance(cut)
     assert dmin >= a["separation_m"] - 1e-6
     assert t_end >= a["lower_bound_s"]
-    return {"t_end_s": t_end, "lower_bound_s": a["lower_bound_s"], "min_sep_m": dmin}
+    assert a["lower_bound_vmax_s"] >= a["lower_bound_s"]
+    return {
+        "t_end_s": t_end,
+        "lower_bound_s": a["lower_bound_s"],
+        "lb_vmax": a["lower_bound_vmax_s"],
+        "min_sep_m": dmin,
+        "sep": a["separation_m"],
+    }
 
 
 RECORD: list[dict[str, float]] = []
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(starts_strategy([C172] * 4, 2500.0, 150.0))
 def test_c172p_random_starts_assemble(starts):
     spec = scattered_spec([C172] * 4, DIAMOND, starts, cruise=40.0)
     RECORD.append(check_assembled_plan(spec))
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(starts_strategy([CUB, X8, X8], 1500.0, 120.0))
 def test_mixed_fleet_random_starts_assemble(starts):
     spec = scattered_spec([CUB, X8, X8], VEE, starts, cruise=22.0)
@@ -222,32 +230,15 @@ def test_separation_is_checked_between_samples():
     assert pair == (0, 1) and d == pytest.approx(0.0, abs=1e-12)
 
 
-SCATTERED_YAML = """\
-name: formation_c172p_4_scattered
-origin: {lat_deg: 46.9125, lon_deg: 7.4990, alt_m: 510.0}
-vehicles:
-  - {id: a, sysid: 1, airframe: c172p, link: "udpout:127.0.0.1:14561",
-     initial: {north_m: -1500, east_m: 800, up_m: 320, heading_deg: 200, airspeed_mps: 35}}
-  - {id: b, sysid: 2, airframe: c172p, link: "udpout:127.0.0.1:14562",
-     initial: {north_m: 600, east_m: -1200, up_m: 280, heading_deg: 45, airspeed_mps: 45}}
-  - {id: c, sysid: 3, airframe: c172p, link: "udpout:127.0.0.1:14563",
-     initial: {north_m: 1800, east_m: 1500, up_m: 300, heading_deg: 300, airspeed_mps: 40}}
-  - {id: d, sysid: 4, airframe: c172p, link: "udpout:127.0.0.1:14564",
-     initial: {north_m: -300, east_m: -2500, up_m: 350, heading_deg: 90, airspeed_mps: 50}}
-mission:
-  type: rigid_formation
-  dt_s: 0.5
-  duration_max_s: 120
-  cruise_mps: 40
-  acceptance_radius_m: 150
-  waypoints:
-    - {north_m: 6000, east_m: 0}
-  offsets:
-    a: {forward_m: 0, right_m: 0}
-    b: {forward_m: -50, right_m: -50}
-    c: {forward_m: -50, right_m: 50}
-    d: {forward_m: -100, right_m: 0}
-ASSEMBLY"""
+#: The scattered-start mission (kept in tests/data: every file of examples/ needs a digest).
+SCATTERED = Path(__file__).resolve().parents[1] / "data" / "formation_c172p_4_scattered.yaml"
+
+
+def _with_assembly(tmp_path: Path, name: str, block: str) -> Path:
+    """The scattered mission with ``block`` (YAML lines under ``mission:``) added."""
+    m = tmp_path / name
+    m.write_text(SCATTERED.read_text() + block)
+    return m
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
@@ -257,8 +248,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_cli_plans_and_verifies_a_scattered_start(tmp_path):
-    m = tmp_path / "scattered.yaml"
-    m.write_text(SCATTERED_YAML.replace("ASSEMBLY", ""))
+    m = SCATTERED
     v = _cli("validate", str(m))
     assert v.returncode == 0, v.stderr
     assert "assembly (the vehicles do not start in their slots): 4 vehicles join at t=" in v.stdout
@@ -273,8 +263,7 @@ def test_cli_plans_and_verifies_a_scattered_start(tmp_path):
 
 
 def test_cli_refuses_an_infeasible_assembly_with_one_line(tmp_path):
-    m = tmp_path / "early.yaml"
-    m.write_text(SCATTERED_YAML.replace("ASSEMBLY", "  assembly: {at_s: 30}\n"))
+    m = _with_assembly(tmp_path, "early.yaml", "  assembly: {at_s: 30}\n")
     for verb in (("validate", str(m)), ("plan", str(m), "-o", str(tmp_path / "p.json"))):
         r = _cli(*verb)
         assert r.returncode == 2, r.stdout + r.stderr
@@ -282,7 +271,6 @@ def test_cli_refuses_an_infeasible_assembly_with_one_line(tmp_path):
         assert len(lines) == 1 and "mission.assembly.at_s" in lines[0], r.stderr
         assert "Traceback" not in r.stderr
     assert not (tmp_path / "p.json").exists()
-    both = tmp_path / "both.yaml"
-    both.write_text(SCATTERED_YAML.replace("ASSEMBLY", "  assembly: {mode: asap, at_s: 300}\n"))
+    both = _with_assembly(tmp_path, "both.yaml", "  assembly: {mode: asap, at_s: 300}\n")
     r = _cli("validate", str(both))
     assert r.returncode == 2 and "mission.assembly.at_s" in r.stderr

@@ -57,7 +57,8 @@ class AssemblyRequest:
         heading_rad: the formation's heading at the entry, rad.
         speed_mps: the formation's start speed, m/s.
         up_m: the formation's altitude at the entry, m.
-        separation_m: the smallest distance between any two vehicles during the assembly, m.
+        separation_m: the smallest distance between any two vehicles during the assembly, m
+            (default: half the slots' smallest spacing, as a reconfiguration's).
         explicit: the mission has an ``assembly`` block (else: the vehicles are not in their
             slots).
     """
@@ -97,7 +98,7 @@ def assembly_request(spec: MissionSpec) -> AssemblyRequest | None:
     spacing = min_spacing(slots)
     sep = block.get("separation_m")
     if sep is None:
-        sep = spacing
+        sep = 0.5 * spacing  # as a reconfiguration's min_separation_m
     elif sep > spacing:
         raise AssemblyRefusedError(
             f"{FIELD}.separation_m: {sep:g} m is more than the slots' smallest spacing "
@@ -295,6 +296,7 @@ class AssembledFormationProblem(FormationProblem):
             "mode": req.mode,
             "explicit": req.explicit,
             "lower_bound_s": a.lower_bound_s,
+            "lower_bound_vmax_s": a.lower_bound_vmax_s,
             "point": {"north_m": req.point[0], "east_m": req.point[1]},
             "heading_rad": req.heading_rad,
             "speed_mps": req.speed_mps,
