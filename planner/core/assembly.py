@@ -31,7 +31,7 @@ so the Dubins geometry is only the first guess and the ramps need no closed form
   clothoid-like transitions of continuous-curvature paths) with a plateau <= 0.85 of
   :meth:`Envelope.turn_rate_max` at the turn's constant speed (which contains the stall at the
   load factor, the bank and the radius limits); speeds change only on straights, by linear ramps
-  at <= 0.8 ``accel_max``.  This rests on construction, and every track is re-checked with
+  at <= 0.95 ``accel_max``.  This rests on construction, and every track is re-checked with
   :func:`planner.core.envelope.admissibility_3d` before it is returned (a failing option is
   discarded, never returned).
 * *Kinematic consistency*: headings and positions are the trapezoid integrals of the samples
@@ -91,7 +91,7 @@ TURN_FRACTION = 0.85
 #: Turn-rate ramps as a fraction of ``turn_accel_max``.
 RAMP_FRACTION = 0.9
 #: Speed ramps as a fraction of ``accel_max``.
-ACCEL_FRACTION = 0.8
+ACCEL_FRACTION = 0.95
 #: The straight's speed stays this fraction inside the vehicle's band.
 BAND_GUARD = 0.02
 #: Extensions of the initial straight tried, s (an "extended leg").

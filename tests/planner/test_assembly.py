@@ -274,3 +274,19 @@ def test_cli_refuses_an_infeasible_assembly_with_one_line(tmp_path):
     both = _with_assembly(tmp_path, "both.yaml", "  assembly: {mode: asap, at_s: 300}\n")
     r = _cli("validate", str(both))
     assert r.returncode == 2 and "mission.assembly.at_s" in r.stderr
+
+
+def test_cli_explicit_point_heading_and_separation(tmp_path):
+    block = (
+        "  assembly: {point: {north_m: 3000, east_m: 0}, heading_deg: 0, separation_m: 40,"
+        " up_m: 300}\n"
+    )
+    m = _with_assembly(tmp_path, "explicit.yaml", block)
+    v = _cli("validate", str(m))
+    assert v.returncode == 0, v.stderr
+    assert "assembly (as asked)" in v.stdout and "at (3000, 0) m heading 0.0 deg" in v.stdout
+    assert "separation >= 40 m" in v.stdout
+    wide = _with_assembly(tmp_path, "wide.yaml", "  assembly: {separation_m: 80}\n")
+    r = _cli("validate", str(wide))
+    assert r.returncode == 2 and "mission.assembly.separation_m" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
