@@ -8,12 +8,14 @@ mission's ``dt`` (the :class:`planner.core.plan.Track` arrays) from ``t = 0`` to
 
 **Construction** (per vehicle, on the sample grid):
 
-1. an initial straight on the initial heading while the speed ramps from the initial airspeed to
-   ``v_f`` (optionally extended: an "extended leg" for time coordination);
-2. turn 1 at ``v_f`` (plus ``k`` full loiter circles for time coordination);
-3. a straight whose speed ramps ``v_f -> V_s -> v_f`` (``V_s`` inside the vehicle's own
+1. the speed ramps from the initial airspeed to a join speed ``v_j`` (searched in the band), on
+   a straight on the initial heading or through what follows; then optionally a detour turn or
+   an S-turn and an "extended leg" (time coordination);
+2. turn 1 (plus ``k`` full loiter circles for time coordination);
+3. a straight whose speed ramps ``v_j -> V_s -> v_j`` (``V_s`` inside the vehicle's own
    straight-flight band: the speed part of the time coordination);
-4. turn 2 at ``v_f`` onto ``psi``;
+4. turn 2 onto ``psi``, and the ramp from ``v_j`` to the formation's ``v_f`` (through turn 2 or
+   on a straight on ``psi``);
 5. the common run-in: a straight at ``v_f`` on ``psi`` for ``run_in_s``, ending at the entry.
 
 Turns 1-2-straight are the CSC words of Dubins' shortest paths (Dubins 1957: between two
@@ -29,9 +31,10 @@ so the Dubins geometry is only the first guess and the ramps need no closed form
 * *Admissible samples* (speed band with stall at the load factor, bank, r_min, acceleration,
   turn-rate change): turn rates are trapezoids (ramps at <= 0.9 ``turn_accel_max``, the
   clothoid-like transitions of continuous-curvature paths) with a plateau <= 0.85 of
-  :meth:`Envelope.turn_rate_max` at the turn's constant speed (which contains the stall at the
-  load factor, the bank and the radius limits); speeds change only on straights, by linear ramps
-  at <= 0.95 ``accel_max``.  This rests on construction, and every track is re-checked with
+  :meth:`Envelope.turn_rate_max` (which contains the stall at the load factor, the bank and
+  the radius limits) at the turn's constant speed, or, for the options whose speed ramps run
+  through the turns, at every speed between the initial, join and entry speeds; speeds change
+  by linear ramps at <= 0.95 ``accel_max``, never two ramps at once.  This rests on construction, and every track is re-checked with
   :func:`planner.core.envelope.admissibility_3d` before it is returned (a failing option is
   discarded, never returned).
 * *Kinematic consistency*: headings and positions are the trapezoid integrals of the samples
@@ -125,6 +128,8 @@ ASAP_TRIES = 120
 NEWTON_TRIES = 12
 #: Alternative paths tried per vehicle of a pair that comes too close, before a later T.
 ALTERNATIVES = 3
+#: Also try joins whose speed ramps run through the turns.
+OVERLAP_RAMPS = True
 #: Newton tolerance on the run-in start, m.
 NEWTON_TOL_M = 1e-7
 
@@ -376,6 +381,7 @@ class _Layout:
     loops: int
     sign1: float
     vj: float  # the join speed (turns and straights), m/s
+    overlap: bool = False  # the speed ramps run through the turns (n0: extension only; n3: tail)
 
 
 def _samples(
@@ -384,6 +390,8 @@ def _samples(
     """Speed and turn-rate samples of a join (speed ramp, manoeuvre, extension, turn 1,
     middle straight, turn 2, final ramp; n0 + manoeuvre + turns + n_s + n3 steps, + 1)."""
     vj = lay.vj
+    if lay.overlap:
+        return _samples_overlapped(lay, v0, vf, ang1, ang2, vs, dt)
     v_parts = [_ramp(v0, vj, lay.n_a), np.full(lay.n0 - lay.n_a + lay.s_turn.size, vj)]
     w_parts = [np.zeros(lay.n_a + 1), lay.s_turn, np.zeros(lay.n0 - lay.n_a)]
     w1 = _turn_profile(ang1 + lay.sign1 * 2 * math.pi * lay.loops, *lay.t1, dt)
@@ -399,6 +407,36 @@ def _samples(
     v_parts.append(_ramp(vj, vf, lay.n3)[1:])
     w_parts.append(np.zeros(lay.n3))
     return np.concatenate(v_parts), np.concatenate(w_parts)
+
+
+def _samples_overlapped(
+    lay: _Layout, v0: float, vf: float, ang1: float, ang2: float, vs: float, dt: float
+) -> tuple[FloatArray, FloatArray]:
+    """The join with its speed ramps through the turns: turn rates as laid out (extension,
+    manoeuvre, turn 1, middle straight, turn 2, tail of ``n3`` less turn 2's steps), speeds
+    ``vj`` but for the ramp from ``v0`` over the first ``n_a`` steps, the middle straight's
+    ``V_s`` bump and the ramp to ``vf`` over the last ``n3`` steps (never overlapping: checked
+    when the option is chosen)."""
+    vj = lay.vj
+    w1 = _turn_profile(ang1 + lay.sign1 * 2 * math.pi * lay.loops, *lay.t1, dt)
+    w2 = _turn_profile(ang2, *lay.t2, dt)
+    n_tail = max(0, lay.n3 - (w2.size - 1))
+    w = np.concatenate(
+        (np.zeros(lay.n0 + 1), lay.s_turn, w1[1:], np.zeros(lay.n_s), w2[1:], np.zeros(n_tail))
+    )
+    n = w.size - 1
+    k = np.arange(n + 1, dtype=float)
+    v = np.full(n + 1, vj)
+    if lay.n_a:
+        v += (v0 - vj) * np.maximum(0.0, 1.0 - k / lay.n_a)
+    if lay.n3:
+        v += (vf - vj) * np.maximum(0.0, 1.0 - (n - k) / lay.n3)
+    s0 = lay.n0 + lay.s_turn.size + w1.size - 1
+    j = np.arange(1, lay.n_s + 1, dtype=float)
+    v[s0 + 1 : s0 + lay.n_s + 1] += (vs - vj) * np.minimum(
+        np.minimum(j / lay.m, 1.0), (lay.n_s - j) / lay.m
+    )
+    return v, w
 
 
 def _join_speeds(vf: float, lo: float, hi: float) -> list[float]:
@@ -425,12 +463,19 @@ class _Option:
     a1: float
     a2: float
     length: float
+    overlap: bool = False
 
     @property
     def n_fixed(self) -> int:
         """Steps outside the middle straight."""
-        n = self.n0 + self.s_turn.size + self.n3
-        return n + 2 * self.t1[0] + self.t1[1] + 2 * self.t2[0] + self.t2[1]
+        t2 = 2 * self.t2[0] + self.t2[1]
+        n = self.n0 + self.s_turn.size + 2 * self.t1[0] + self.t1[1] + t2
+        return n + (max(0, self.n3 - t2) if self.overlap else self.n3)
+
+    @property
+    def n_before(self) -> int:
+        """Steps before the middle straight."""
+        return self.n0 + self.s_turn.size + 2 * self.t1[0] + self.t1[1]
 
 
 def _manoeuvre(env: Envelope, w_top: float, pre: tuple[str, float], dt: float) -> FloatArray:
@@ -511,6 +556,74 @@ def _options(
                                     length,
                                 )
                             )
+    if OVERLAP_RAMPS:
+        out += _overlapped_options(env, start, goal, vf, dt, shift, lo, hi, acc)
+    return out
+
+
+def _overlapped_options(
+    env: Envelope,
+    start: JoinState,
+    goal: tuple[float, float, float],
+    vf: float,
+    dt: float,
+    shift: tuple[float, float],
+    lo: float,
+    hi: float,
+    acc: float,
+) -> list[_Option]:
+    """The options whose speed ramps run through the turns (no straight spent on them): the
+    turn-rate plateau is then the limit over every speed between the initial, join and entry
+    speeds."""
+    out: list[_Option] = []
+    for vj in _join_speeds(vf, lo, hi):
+        speeds = np.linspace(min(start.airspeed_mps, vj, vf), max(start.airspeed_mps, vj, vf), 9)
+        w_top = TURN_FRACTION * float(np.min(env.turn_rate_max(speeds)))
+        if w_top <= 0:
+            continue
+        rho = vj / w_top
+        n_a = math.ceil(abs(vj - start.airspeed_mps) / acc)
+        n3 = math.ceil(abs(vj - vf) / acc)
+        g_air = (goal[0] - shift[0], goal[1] - shift[1], goal[2])
+        for pre in PRE_MANOEUVRES:
+            st = _manoeuvre(env, w_top, pre, dt)
+            for ext in EXTENSIONS_S if pre[0] != "s" else (0.0,):
+                n0 = round(ext / dt)
+                k = np.arange(n0 + st.size + 1, dtype=float)
+                v0 = vj + (start.airspeed_mps - vj) * np.maximum(0.0, 1.0 - k / max(n_a, 1))
+                w0 = np.concatenate((np.zeros(n0 + 1), st))
+                pn, pe, ph = _integrate(
+                    (start.north_m, start.east_m, start.heading_rad), v0, w0, dt, (0.0, 0.0)
+                )
+                p1 = (float(pn[-1]), float(pe[-1]), float(ph[-1]))
+                for wide in WIDTHS:
+                    for word, (_, a1, length, a2) in dubins(p1, g_air, rho / wide).items():
+                        if word[1] != "S":
+                            continue
+                        sign1 = 1.0 if word[0] == "L" else -1.0
+                        t2 = _turn_counts(env, w_top * wide, a2, dt)
+                        for loops in range(LOITER_MAX + 1):
+                            a_l = a1 + sign1 * 2 * math.pi * loops
+                            t1 = _turn_counts(env, w_top * wide, a_l, dt)
+                            out.append(
+                                _Option(
+                                    vj,
+                                    ext,
+                                    pre,
+                                    st,
+                                    n_a,
+                                    n0,
+                                    n3,
+                                    t1,
+                                    t2,
+                                    loops,
+                                    word,
+                                    a1,
+                                    a2,
+                                    length,
+                                    overlap=True,
+                                )
+                            )
     return out
 
 
@@ -549,6 +662,21 @@ class _Search:
                 "n_fixed": np.array([o.n_fixed for o in opts], dtype=float),
                 "length": np.array([o.length for o in opts]),
                 "vj": np.array([o.vj for o in opts]),
+                "overlap": np.array([o.overlap for o in opts]),
+                "n_before": np.array([o.n_before for o in opts], dtype=float),
+                "n_a": np.array([o.n_a for o in opts], dtype=float),
+                "n3": np.array([o.n3 for o in opts], dtype=float),
+                # distance the overlapped ramps add to flying at vj all along, m
+                "ramp_gain": np.array(
+                    [
+                        0.5
+                        * self.dt
+                        * (o.n_a * (self.start.airspeed_mps - o.vj) + o.n3 * (self.vf - o.vj))
+                        if o.overlap
+                        else 0.0
+                        for o in opts
+                    ]
+                ),
             }
             self._cache[key] = (opts, cols)
         return self._cache[key]
@@ -566,7 +694,7 @@ class _Search:
         # the straight's length with ramps of m steps: dt (V_s (n_s - m) + vj m), so
         # V_s - vj = E / (n_s - m) with E the excess; the ramps need |V_s - vj| <= 0.9 acc m:
         # m (n_s - m) >= |E| / (0.9 acc)
-        excess = c["length"] / self.dt - c["vj"] * n_s
+        excess = (c["length"] - c["ramp_gain"]) / self.dt - c["vj"] * n_s
         disc = n_s * n_s - 4.0 * np.abs(excess) / (0.9 * self.acc)
         with np.errstate(invalid="ignore", divide="ignore"):
             m = np.maximum(1.0, np.ceil(0.5 * (n_s - np.sqrt(np.maximum(disc, 0.0)))))
@@ -578,6 +706,9 @@ class _Search:
                 & (v_s >= self.lo)
                 & (v_s <= self.hi)
                 & (np.abs(v_s - c["vj"]) / m <= 0.95 * self.acc)
+                # overlapped ramps: before and after the middle straight, and apart
+                & (~c["overlap"] | (c["n_a"] <= c["n_before"]))
+                & (~c["overlap"] | (c["n3"] <= n_join - c["n_before"] - n_s))
             )
         feasible = np.flatnonzero(ok)
         if alternative:
@@ -598,6 +729,7 @@ class _Search:
                 o.loops,
                 sign1,
                 o.vj,
+                o.overlap,
             )
             got = _newton(
                 self.env,
