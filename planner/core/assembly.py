@@ -34,7 +34,8 @@ so the Dubins geometry is only the first guess and the ramps need no closed form
   :meth:`Envelope.turn_rate_max` (which contains the stall at the load factor, the bank and
   the radius limits) at the turn's constant speed, or, for the options whose speed ramps run
   through the turns, at every speed between the initial, join and entry speeds; speeds change
-  by linear ramps at <= 0.95 ``accel_max``, never two ramps at once.  This rests on construction, and every track is re-checked with
+  by linear ramps at <= 0.95 ``accel_max``, never two ramps at once.  This rests on
+  construction, and every track is re-checked with
   :func:`planner.core.envelope.admissibility_3d` before it is returned (a failing option is
   discarded, never returned).
 * *Kinematic consistency*: headings and positions are the trapezoid integrals of the samples
