@@ -7,6 +7,7 @@ import dataclasses
 from pathlib import Path
 
 import pytest
+from _plans import example_plan
 
 from mission.controllers import flight_controller, link_cuts
 from mission.schema import load_mission
@@ -15,14 +16,13 @@ from mission.tasks.base import MissionTask
 from mission.tasks.leader_follower import LeaderFollower, LeaderFollowerFlight
 from mission.verify.mission_rows import mission_rows
 from planner.core.plan import Track
-from planner.engine.registry import plan_mission
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def test_leader_follower_is_flown_by_its_task_modules_controller():
     spec = load_mission(EXAMPLES / "leader_follower_c172p_5.yaml")
-    plan = plan_mission(spec, distributed=False)
+    plan = example_plan(EXAMPLES / "leader_follower_c172p_5.yaml", distributed=False)
     assert TASKS["leader_follower"] is LeaderFollower
     ctl = flight_controller(spec, plan)
     assert isinstance(ctl, LeaderFollowerFlight)
@@ -36,7 +36,7 @@ def test_leader_follower_is_flown_by_its_task_modules_controller():
 
 def test_other_types_are_flown_by_trackers():
     spec = load_mission(EXAMPLES / "formation_c172p_4.yaml")
-    plan = plan_mission(spec, distributed=False)
+    plan = example_plan(EXAMPLES / "formation_c172p_4.yaml", distributed=False)
     assert flight_controller(spec, plan) is None
     # only leader_follower overrides the hook; the rest keep the base's (trackers)
     own = [k for k, t in TASKS.items() if "flight_controller" in vars(t)]
@@ -62,7 +62,7 @@ def test_verifier_takes_each_types_rows_from_its_task_module(example, rows):
     """``skyform verify``'s mission rows of a plan are its type's ``plan_rows`` (the task
     module recognises its plans), and no type ranked before it claims the plan."""
     spec = load_mission(EXAMPLES / example)
-    plan = plan_mission(spec, distributed=False)
+    plan = example_plan(EXAMPLES / example, distributed=False)
     phantom = Track.from_dict(plan.extras["phantom"]) if "phantom" in plan.extras else None
     task = TASKS[spec.task["type"]]
     got = mission_rows(plan, phantom)

@@ -18,13 +18,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _plans import example_plan
 
 from mission.schema import load_mission
 from planner.core.airframes import AIRFRAMES
 from planner.core.atmosphere import eas_to_tas, tas_to_eas
 from planner.core.frames import LocalFrame
 from planner.core.spec import InitialState
-from planner.engine.registry import plan_mission
 from sim import measure_arduplane as ma
 from sim.envelope_derive import alpha_sweep
 from sim.fleet import model_root
@@ -121,7 +121,7 @@ def test_mission_naming_the_airframe_validates_plans_and_verifies(tmp_path: Path
     spec = load_mission(EXAMPLE)
     assert {v.airframe for v in spec.vehicles} == {NAME}
     assert all(v.envelope == ENV for v in spec.vehicles)
-    plan = plan_mission(spec)
+    plan = example_plan(EXAMPLE)
     assert violations(plan) == 0
     assert plan.extras["planning"]["completed"]
     for vp in plan.vehicles:

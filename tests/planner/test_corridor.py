@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import yaml
 from _cli import run_cli
+from _plans import example_plan
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -21,7 +22,7 @@ from mission.schema import load_mission, parse_mission_text, to_spec
 from mission.verify.plan import verify_plan
 from planner.core.plan import Plan
 from planner.engine.problem import InfeasibleStartError
-from planner.engine.registry import plan_mission, plan_problem
+from planner.engine.registry import plan_problem
 from planner.problems.constraint_corridor.paths import CorridorError
 from planner.problems.constraint_corridor.problem import CorridorProblem, build_constraint_corridor
 from tests._formation import kinematic_errors, violations
@@ -90,7 +91,7 @@ def check_plan(plan: Plan) -> None:
 # --- the example -----------------------------------------------------------------------------
 def test_example_plans_admissible_within_every_bound_and_both_engines_agree() -> None:
     spec = load_mission(EXAMPLE)
-    plan = plan_mission(spec)
+    plan = example_plan(EXAMPLE)
     check_plan(plan)
     assert plan.extras["planning"]["completed"]
     # the bounds are active (the example is not trivially loose): the gap squeezes to 30 m
@@ -98,7 +99,7 @@ def test_example_plans_admissible_within_every_bound_and_both_engines_agree() ->
     assert min(sp["distance_m"]) < 31.0 and max(sp["distance_m"]) > 59.0
     c, s = dense_slack(build_constraint_corridor(spec))
     assert c >= 0.0 and s >= 0.0
-    central = plan_mission(spec, distributed=False)
+    central = example_plan(EXAMPLE, distributed=False)
     for a, b in zip(plan.vehicles, central.vehicles, strict=True):
         for name in ("north_m", "east_m", "heading_rad", "airspeed_mps", "turn_rate_rps"):
             np.testing.assert_array_equal(getattr(a.track, name), getattr(b.track, name))

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _cli import run_cli
+from _plans import example_plan
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -84,7 +85,7 @@ def test_planner_rejects_a_fleet_without_common_speed_built_in_code() -> None:
 def test_feasible_example_plans_admissibly_and_verifies(tmp_path: Path) -> None:
     spec = load_mission(FEASIBLE)
     assert {v.airframe for v in spec.vehicles} == {"J3Cub", "skywalker_x8"}
-    plan = plan_mission(spec)
+    plan = example_plan(FEASIBLE)
     assert violations(plan) == 0
     e_pos, e_head = kinematic_errors(plan)
     assert e_pos <= 1.0 and e_head <= 1.0

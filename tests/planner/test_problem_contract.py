@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _plans import example_plan
 
 from mission.schema import load_mission
 from mission.verify.plan import verify_plan
@@ -22,7 +23,7 @@ from planner.core.plan import TRACK_ARRAYS
 from planner.engine.centralised import run_centralised
 from planner.engine.distributed import run
 from planner.engine.problem import AgentReply, ClosedLoopPlanner, Problem
-from planner.engine.registry import BUILDERS, build_problem, plan_mission
+from planner.engine.registry import BUILDERS, build_problem
 from planner.engine.transport import Decision, InProcessTransport
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -68,8 +69,8 @@ def test_plans_its_example_identically_from_both_engines_every_sample_admissible
     kind: str,
 ) -> None:
     spec = load_mission(BY_TYPE[kind])
-    dist = plan_mission(spec, distributed=True)
-    cent = plan_mission(spec, distributed=False)
+    dist = example_plan(BY_TYPE[kind], distributed=True)
+    cent = example_plan(BY_TYPE[kind], distributed=False)
     assert [v.id for v in dist.vehicles] == [v.id for v in spec.vehicles]
     for a, b in zip(dist.vehicles, cent.vehicles, strict=True):
         for k in TRACK_ARRAYS:

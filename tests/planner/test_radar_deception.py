@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _plans import example_plan
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -189,10 +190,7 @@ def test_example_reaches_goal_feasibly_and_converges(name: str) -> None:
 
 
 def test_registry_plans_radar_deception() -> None:
-    from mission.schema import load_mission
-    from planner.engine.registry import plan_mission
-
-    plan = plan_mission(load_mission(EXAMPLES / "radar_deception_c172p_4.yaml"))
+    plan = example_plan(EXAMPLES / "radar_deception_c172p_4.yaml")
     assert {"phantom", "radars", "planning"} <= set(plan.extras)
     assert plan.extras["goal"]["reached"]
 

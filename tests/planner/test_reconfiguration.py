@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _plans import example_plan
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -89,7 +90,7 @@ def test_crossing_change_is_sequenced_or_refused():
 
 def test_example_changes_shape_feasibly_and_keeps_separation():
     spec = load_mission(EXAMPLES / "reconfiguration_6.yaml")
-    plan = plan_mission(spec, distributed=False)
+    plan = example_plan(EXAMPLES / "reconfiguration_6.yaml", distributed=False)
     assert plan.extras["planning"]["completed"]
     assert violations(plan) == 0
     e_pos, e_head = kinematic_errors(plan)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _plans import example_plan
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
@@ -29,7 +30,7 @@ from planner.core.virtual_structure import (
 )
 from planner.engine.centralised import run_centralised
 from planner.engine.problem import InfeasibleStartError
-from planner.engine.registry import build_problem, plan_mission, plan_problem
+from planner.engine.registry import build_problem, plan_problem
 from planner.problems.rigid_formation.kernel import backup_grid
 from tests._formation import (
     kinematic_errors,
@@ -121,7 +122,7 @@ def test_structure_step_is_exact():
 @pytest.mark.parametrize("name", ["formation_6", "formation_c172p_4"])
 def test_example_is_feasible_rigid_and_consistent(name):
     spec = load_mission(EXAMPLES / f"{name}.yaml")
-    plan = plan_mission(spec, distributed=False)
+    plan = example_plan(EXAMPLES / f"{name}.yaml", distributed=False)
     st = plan.extras["planning"]
     assert st["completed"], st  # every waypoint reached within the time limit
     assert violations(plan) == 0
@@ -152,7 +153,7 @@ def test_outer_member_limits_the_formation_turn():
     vi = np.hypot(v - sl[:, 1] * u, sl[:, 0] * u)
     outer = int(np.argmax(vi))
     assert vi[outer] > env.v_max_mps or np.min(vi) / u < env.r_min_m
-    plan = plan_mission(spec, distributed=False)
+    plan = example_plan(EXAMPLES / "formation_6.yaml", distributed=False)
     u_flown = plan.extras["planning"]["max_abs_structure_turn_rate_rps"]
     assert 0.5 * form < u_flown <= form  # it turns, at up to its (outer-member) limit
     w_max = max(float(np.max(np.abs(x.track.turn_rate_rps))) for x in plan.vehicles)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _plans import example_plan
 from _verify_tracks import c172p_plan, integrate, ramp, replace_arrays
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -92,11 +93,7 @@ def test_generated_plans_are_compliant(
     tmp_path: Path, capsys: pytest.CaptureFixture, example: str
 ) -> None:
     """Plans the real planner makes from the bundled examples pass the independent check."""
-    from mission.schema import load_mission
-    from planner.engine.registry import plan_mission
-
-    path = ROOT / "examples" / example
-    plan = plan_mission(load_mission(path))
+    plan = example_plan(ROOT / "examples" / example)
     rc, rep = _report(tmp_path, plan, capsys)
     bad = {
         t["id"]: [k for k, w in {**t["envelope"], **t["consistency"]}.items() if not w["ok"]]
@@ -394,10 +391,7 @@ def _shifted(plan: Plan, index: int, d_north: float, d_east: float) -> Plan:
 def test_line_of_sight_and_rigid_slots_are_checked(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    from mission.schema import load_mission
-    from planner.engine.registry import plan_mission
-
-    rd = plan_mission(load_mission(ROOT / "examples" / "radar_deception_c172p_4.yaml"))
+    rd = example_plan(ROOT / "examples" / "radar_deception_c172p_4.yaml")
     rc, rep = _report(tmp_path, rd, capsys)
     assert rc == 0
     assert all(set(t["mission"]) == {"los", "between"} for t in rep["tracks"][:-1])
@@ -415,7 +409,7 @@ def test_line_of_sight_and_rigid_slots_are_checked(
         "phantom": []
     }
 
-    fm = plan_mission(load_mission(ROOT / "examples" / "formation_c172p_4.yaml"))
+    fm = example_plan(ROOT / "examples" / "formation_c172p_4.yaml")
     rc, rep = _report(tmp_path, fm, capsys)
     assert rc == 0 and all("slot_distance" in t["mission"] for t in rep["tracks"])
     rc, rep = _report(tmp_path, _shifted(fm, 3, 0.5, 0.0), capsys)  # 0.5 m out of its slot
@@ -716,10 +710,7 @@ def test_injected_3d_violation_is_named_with_its_time(
 def test_spherical_example_plan_is_compliant(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     """The spherical-formation planner's plan (tracks that climb and descend) passes the 3-D
     re-check."""
-    from mission.schema import load_mission
-    from planner.engine.registry import plan_mission
-
-    plan = plan_mission(load_mission(ROOT / "examples" / "spherical_4.yaml"))
+    plan = example_plan(ROOT / "examples" / "spherical_4.yaml")
     assert all(climbs(v.track) for v in plan.vehicles)  # the 3-D forms are the ones applied
     rc, rep = _report(tmp_path, plan, capsys)
     bad = {

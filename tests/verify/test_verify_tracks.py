@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _plans import example_plan
 
-from mission.schema import load_mission
 from mission.tasks.radar_deception import LOS_TOL_RAD
 from mission.verify.tracks import (
     altitude_error,
@@ -23,14 +23,13 @@ from mission.verify.tracks import (
     los_residual,
 )
 from planner.core.plan import Plan, Track
-from planner.engine.registry import plan_mission
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
 def radar_plan() -> Plan:
-    return plan_mission(load_mission(ROOT / "examples" / "radar_deception_c172p_4.yaml"))
+    return example_plan(ROOT / "examples" / "radar_deception_c172p_4.yaml")
 
 
 def _radar(plan: Plan, i: int) -> np.ndarray:
