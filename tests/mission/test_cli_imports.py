@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLE = ROOT / "examples" / "formation_6.yaml"
+EXAMPLE = ROOT / "examples" / "formation_c172p_4.yaml"  # plans in ~0.5 s
 HEAVY = (
     "pymavlink",
     "mavsdk",
