@@ -698,7 +698,4 @@ def describe(spec: MissionSpec) -> str:
     if "waypoints" in task:
         extra = f", {len(task['waypoints'])} waypoints"
     n = len(spec.vehicles)
-    notes = "".join(f"; {x}" for x in TASKS[task["type"]].plan_notes(spec))
-    return (
-        f"mission {spec.name!r}: {n} vehicle{'s' * (n != 1)} ({af}), {task['type']}{extra}{notes}"
-    )
+    return f"mission {spec.name!r}: {n} vehicle{'s' * (n != 1)} ({af}), {task['type']}{extra}"

@@ -316,19 +316,6 @@ class MissionTask(StrictModel):
         return self.model_dump()
 
     @classmethod
-    def plan_notes(cls, spec: MissionSpec) -> list[str]:
-        """Phrases ``skyform validate`` adds to the mission's summary: what the planner will do
-        beyond the task itself (none by default; a rigid formation's assembly).
-
-        Args:
-            spec: the mission (SI).
-
-        Raises:
-            InputError: a request the planner cannot meet, located.
-        """
-        return []
-
-    @classmethod
     def plan_rows(cls, plan: Plan, phantom: Track | None) -> dict[str, list[Worst]] | None:
         """``skyform verify``'s mission-constraint rows per vehicle id when ``plan`` is one of
         this type's plans (recognised by its extras: plans do not name their type), else None

@@ -4,8 +4,7 @@
 ``slot_spacing``: each vehicle's slot at least :data:`mission.tasks.base.MIN_SLOT_SPACING_M`
 from every other slot of the same shape; ``slot_distance`` (a rigid formation, one shape):
 each vehicle's distances to three anchor members equal to the slot geometry within
-:data:`SLOT_TOL_M`, from the end of the plan's assembly on (``extras.assembly.t_end_s``;
-from the first sample when there is none).
+:data:`SLOT_TOL_M`.
 """
 
 from __future__ import annotations
@@ -46,21 +45,6 @@ def rigid_slots(plan: Plan) -> dict[str, tuple[float, float]] | None:
     return parsed[0] if all(i in parsed[0] for i in ids) else None
 
 
-def assembly_end_s(plan: Plan) -> float:
-    """Plan time at which the formation exists, s: the end of the plan's assembly
-    (``extras.assembly.t_end_s``, docs/plan-format.md), -inf for a plan without one.
-
-    Args:
-        plan: the plan.
-    """
-    a = plan.extras.get("assembly")
-    try:
-        t = float(a["t_end_s"]) if isinstance(a, dict) else -math.inf
-    except (KeyError, TypeError, ValueError):
-        return -math.inf
-    return t if math.isfinite(t) else -math.inf
-
-
 def _anchors(slots: FloatArray) -> list[int]:
     """Up to three members whose slots span the plane (distances to them fix a rigid body)."""
     a0 = 0
@@ -88,7 +72,6 @@ def _slot_distance_rows(
         return {}
     sl = np.array([slots[v.id] for v in vs])  # (forward, right): a rigid planar frame
     anchors = _anchors(sl)
-    t_from = assembly_end_s(plan)
     out: dict[str, list[Worst]] = {}
     for i, v in enumerate(vs):
         worst_t: FloatArray | None = None
@@ -98,8 +81,6 @@ def _slot_distance_rows(
             if j == i:
                 continue
             t, ii, jj = shared_samples(v.track.t_s, vs[j].track.t_s)
-            keep = t >= t_from  # the slots hold from the end of the assembly on
-            t, ii, jj = t[keep], ii[keep], jj[keep]
             dn = v.track.north_m[ii] - vs[j].track.north_m[jj]
             de = v.track.east_m[ii] - vs[j].track.east_m[jj]
             want = math.hypot(*(sl[i] - sl[j]))

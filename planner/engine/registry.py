@@ -27,7 +27,7 @@ from planner.problems.constraint_corridor.problem import build_constraint_corrid
 from planner.problems.leader_follower.problem import build_leader_follower
 from planner.problems.radar_deception.problem import build_radar_deception
 from planner.problems.reconfiguration.problem import build_reconfiguration
-from planner.problems.rigid_formation.assembly_phase import build_rigid_formation_assembling
+from planner.problems.rigid_formation.problem import build_rigid_formation
 from planner.problems.spherical_formation.problem import build_spherical_formation
 
 #: What a builder returns: a problem the engine votes on (shapes a and b of the contract), or a
@@ -36,7 +36,7 @@ Planned = Problem[Any] | ClosedLoopPlanner
 
 #: mission ``type`` -> builder (MissionSpec -> Problem or ClosedLoopPlanner); one line per type.
 BUILDERS: dict[str, Callable[[MissionSpec], Planned]] = {
-    "rigid_formation": build_rigid_formation_assembling,  # (a) vote (after its assembly)
+    "rigid_formation": build_rigid_formation,  # (a) vote
     "reconfiguration": build_reconfiguration,  # (a) vote
     "radar_deception": build_radar_deception,  # (a) vote
     "constraint_corridor": build_constraint_corridor,  # (a) vote

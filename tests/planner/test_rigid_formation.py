@@ -178,11 +178,8 @@ def test_infeasible_start_names_the_vehicle():
     v2 = spec.vehicles[2]
     moved = replace(v2, initial=replace(v2.initial, east_m=v2.initial.east_m + 20.0))
     bad = replace(spec, vehicles=(*spec.vehicles[:2], moved, spec.vehicles[3]))
-    # out of its slot is no longer refused: the formation assembles first (issue 14;
-    # tests/planner/test_assembly.py)
-    from planner.problems.rigid_formation.assembly_phase import AssembledFormationProblem
-
-    assert isinstance(build_problem(bad), AssembledFormationProblem)
+    with pytest.raises(InfeasibleStartError, match=r"vehicle 'v2'.*from its slot"):
+        build_problem(bad)
     slow = env.with_overrides(v_min_mps=42.0, v_max_mps=55.0)
     spec2 = make_spec(
         [env, env, slow, env],
