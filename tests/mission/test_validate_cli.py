@@ -336,6 +336,7 @@ def results(tmp_path_factory):
         return {n: (*made[n], f.result()) for n, f in runs.items()}
 
 
+@pytest.mark.xdist_group("validate_cli_results")  # one worker runs the module fixture's batch
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
 def test_bad_input(results, case):
     path, line, r = results[case.name]
